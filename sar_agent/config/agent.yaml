@@ -1,0 +1,23 @@
+# Default parameters of agent_node (ros2 run sar_agent agent_node --ros-args --params-file <this file>).
+sar_agent:
+  ros__parameters:
+    use_sim_time: true
+    mode: train
+    preset: paper
+    episodes: 400
+    episodes_per_part: 50
+    eval_episodes: 40
+    max_steps: 0
+    checkpoint: ""
+    output_dir: runs/default
+    seed: 0
+    eval_seed: -1
+    eval_epsilon: 0.0
+    reach_distance: 0.15
+    learning_starts: -1
+    control_mode: lockstep
+    control_period: 0.5
+    command_topic: cmd_vel
+    observation_timeout: 5.0
+    image_width: 52
+    image_height: 39

@@ -1,0 +1,493 @@
+"""Camera-only DQN learner (pure PyTorch/numpy: no ROS, no gymnasium).
+
+Reproduces the modified DQN of Abdeh et al. 2021 (preset ``paper``) and offers a stronger
+variant (preset ``strong``: double DQN, dueling head, 3-step returns, Huber loss, gradient
+clipping, reward scaling) under the same training protocol and exploration schedule.
+
+Typical trainer loop (one env step)::
+
+    action, q_values = learner.act(obs, epsilon_at(episode, cfg))
+    ...send action, wait for the simulator...
+    learner.observe(obs, action, reward, next_obs, terminated, truncated)
+    loss = learner.train_step_if_due()   # before waiting for the next observation
+
+Everything the learner does is deterministic given ``cfg.seed`` on CPU with one thread,
+and ``state_dict()``/``load_state_dict()`` resume bit-identically.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from sar_agent.checkpoint import generator_state, set_generator_state
+from sar_agent.replay import ReplayBatch, ReplayBuffer, ReplayJournal
+
+STATE_FORMAT_VERSION = 1
+
+# QNetwork's valid convolutions (5/2, 3/2, 3/1) need at least 17 pixels per side.
+MIN_IMAGE_SIDE = 17
+
+
+@dataclass(frozen=True, kw_only=True)
+class DQNConfig:
+    """All learner hyperparameters; counts are env steps unless named otherwise.
+
+    There is no frame_stack field: the paper uses a single frame, and a caller wanting
+    stacking can pass stacked images with image_shape=(H, W, 3*k).
+    """
+
+    preset: str
+    image_shape: tuple[int, int, int] = (39, 52, 3)  # H, W, C of the uint8 camera image
+    num_actions: int = 5
+    gamma: float = 0.99
+    learning_rate: float
+    adam_eps: float
+    batch_size: int = 32
+    buffer_size: int = 50_000
+    learning_starts: int = 1000  # env steps before any gradient update
+    # One gradient step every 4 env steps, as Mnih et al.: a step costs ~10 ms on one core, twice
+    # the simulator's step, and 400 episodes must fit in 30 minutes.
+    train_frequency: int = 4  # env steps per gradient step
+    target_update_interval: int = 1000  # env steps between hard target copies
+    double_q: bool
+    dueling: bool
+    n_step: int
+    loss: Literal["mse", "huber"]
+    max_grad_norm: float | None
+    reward_scale: float = 1.0  # rewards are multiplied by this before being stored
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.1
+    episodes_per_part: int = 50
+    epsilon_decay_episodes: int = 25
+    torch_threads: int = 1
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        problems = _config_problems(self)
+        if problems:
+            raise ValueError("invalid DQNConfig: " + "; ".join(problems))
+
+    def describe(self) -> str:
+        """One ``name = value`` line per field, for the start-of-run log."""
+        return "\n".join(f"{f.name} = {getattr(self, f.name)!r}" for f in dataclasses.fields(self))
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def _config_problems(cfg: DQNConfig) -> list[str]:
+    """Human-readable reasons why ``cfg`` is nonsense (empty list if it is fine)."""
+    problems: list[str] = []
+
+    def check(ok: bool, message: str) -> None:
+        if not ok:
+            problems.append(message)
+
+    check(isinstance(cfg.preset, str) and cfg.preset != "", f"preset must be a non-empty string, got {cfg.preset!r}")
+    shape = cfg.image_shape
+    check(
+        isinstance(shape, tuple) and len(shape) == 3 and all(isinstance(s, int) for s in shape),
+        f"image_shape must be a tuple (H, W, C) of ints, got {shape!r}",
+    )
+    if not problems:
+        height, width, channels = shape
+        check(
+            min(height, width) >= MIN_IMAGE_SIDE and channels >= 1,
+            f"image_shape {shape} too small: QNetwork needs H, W >= {MIN_IMAGE_SIDE} and C >= 1",
+        )
+    check(cfg.num_actions >= 1, f"num_actions must be >= 1, got {cfg.num_actions}")
+    check(0.0 <= cfg.gamma <= 1.0, f"gamma must be in [0, 1], got {cfg.gamma}")
+    check(cfg.learning_rate > 0, f"learning_rate must be > 0, got {cfg.learning_rate}")
+    check(cfg.adam_eps > 0, f"adam_eps must be > 0, got {cfg.adam_eps}")
+    check(cfg.batch_size >= 1, f"batch_size must be >= 1, got {cfg.batch_size}")
+    check(cfg.buffer_size >= cfg.batch_size, f"buffer_size ({cfg.buffer_size}) must be >= batch_size ({cfg.batch_size})")
+    check(cfg.learning_starts >= 0, f"learning_starts must be >= 0, got {cfg.learning_starts}")
+    check(cfg.train_frequency >= 1, f"train_frequency must be >= 1, got {cfg.train_frequency}")
+    check(cfg.target_update_interval >= 1, f"target_update_interval must be >= 1, got {cfg.target_update_interval}")
+    check(isinstance(cfg.double_q, bool), f"double_q must be a bool, got {cfg.double_q!r}")
+    check(isinstance(cfg.dueling, bool), f"dueling must be a bool, got {cfg.dueling!r}")
+    check(isinstance(cfg.n_step, int) and cfg.n_step >= 1, f"n_step must be an int >= 1, got {cfg.n_step!r}")
+    check(cfg.loss in ("mse", "huber"), f"loss must be 'mse' or 'huber', got {cfg.loss!r}")
+    check(
+        cfg.max_grad_norm is None or cfg.max_grad_norm > 0,
+        f"max_grad_norm must be None or > 0, got {cfg.max_grad_norm}",
+    )
+    check(
+        math.isfinite(cfg.reward_scale) and cfg.reward_scale > 0,
+        f"reward_scale must be finite and > 0, got {cfg.reward_scale}",
+    )
+    check(0.0 <= cfg.epsilon_start <= 1.0, f"epsilon_start must be in [0, 1], got {cfg.epsilon_start}")
+    check(0.0 <= cfg.epsilon_end <= 1.0, f"epsilon_end must be in [0, 1], got {cfg.epsilon_end}")
+    check(cfg.episodes_per_part >= 1, f"episodes_per_part must be >= 1, got {cfg.episodes_per_part}")
+    check(
+        0 <= cfg.epsilon_decay_episodes <= cfg.episodes_per_part,
+        f"epsilon_decay_episodes must be in [0, episodes_per_part={cfg.episodes_per_part}], "
+        f"got {cfg.epsilon_decay_episodes}",
+    )
+    check(cfg.torch_threads >= 1, f"torch_threads must be >= 1, got {cfg.torch_threads}")
+    check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an int >= 0, got {cfg.seed!r}")
+    return problems
+
+
+# Both presets share the paper's protocol (400 episodes = 8 parts of 50, epsilon 1 -> 0.1
+# over the first 25 episodes of each part, gamma 0.99, batch 32, 50k buffer, 1000-step
+# warm-up and target period); they differ only in the learning algorithm.
+PRESETS: dict[str, dict[str, Any]] = {
+    # The paper's modified DQN: vanilla max-target, MSE, single frame, no clipping.
+    # lr 2.5e-4 with PyTorch's default Adam eps: the usual DQN learning rate (Mnih et al.
+    # used 2.5e-4 with RMSProp); the paper gives no other value we could reproduce.
+    "paper": dict(
+        learning_rate=2.5e-4,
+        adam_eps=1e-8,
+        double_q=False,
+        dueling=False,
+        n_step=1,
+        loss="mse",
+        max_grad_norm=None,
+        reward_scale=1.0,
+    ),
+    # Standard DQN fixes for a small sample budget. Same lr as `paper` so a comparison
+    # isolates the algorithmic changes; Adam eps 1.5e-4 as in Rainbow/Dopamine, which
+    # damps the step size of rarely-updated weights; reward_scale 0.1 keeps TD errors
+    # mostly inside Huber's quadratic zone.
+    "strong": dict(
+        learning_rate=2.5e-4,
+        adam_eps=1.5e-4,
+        double_q=True,
+        dueling=True,
+        n_step=3,
+        loss="huber",
+        max_grad_norm=10.0,
+        reward_scale=0.1,
+    ),
+}
+
+
+def make_config(preset: str, **overrides: Any) -> DQNConfig:
+    """A preset's config, with individual fields overridden (e.g. seed=3)."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; valid presets: {', '.join(sorted(PRESETS))}")
+    field_names = {f.name for f in dataclasses.fields(DQNConfig)} - {"preset"}
+    unknown = sorted(set(overrides) - field_names)
+    if unknown:
+        raise ValueError(f"unknown DQNConfig field(s) {unknown}; valid fields: {sorted(field_names)}")
+    if "image_shape" in overrides:  # accept a list from YAML/JSON/argparse
+        overrides["image_shape"] = tuple(overrides["image_shape"])
+    return DQNConfig(preset=preset, **{**PRESETS[preset], **overrides})
+
+
+def epsilon_at(episode: int, cfg: DQNConfig) -> float:
+    """Exploration rate for a whole episode (global 0-based index).
+
+    Each part of ``episodes_per_part`` episodes restarts at epsilon_start and decays
+    linearly to epsilon_end at its episode ``epsilon_decay_episodes``, then stays there.
+    """
+    if episode < 0:
+        raise ValueError(f"episode must be >= 0, got {episode}")
+    episode_in_part = episode % cfg.episodes_per_part
+    if episode_in_part >= cfg.epsilon_decay_episodes:
+        return cfg.epsilon_end
+    fraction = episode_in_part / cfg.epsilon_decay_episodes
+    return cfg.epsilon_start + fraction * (cfg.epsilon_end - cfg.epsilon_start)
+
+
+class QNetwork(nn.Module):
+    """Small CNN ("simpler than Mnih's"): uint8 N,H,W,C images -> N,A Q-values."""
+
+    def __init__(self, image_shape: tuple[int, int, int], num_actions: int, dueling: bool) -> None:
+        super().__init__()
+        height, width, channels = image_shape
+        self.image_shape = image_shape
+        self.dueling = dueling
+        self.features = nn.Sequential(
+            nn.Conv2d(channels, 16, kernel_size=5, stride=2),
+            nn.ReLU(),
+            nn.Conv2d(16, 32, kernel_size=3, stride=2),
+            nn.ReLU(),
+            nn.Conv2d(32, 32, kernel_size=3, stride=1),
+            nn.ReLU(),
+            nn.Flatten(),
+        )
+        with torch.no_grad():
+            flat_size = self.features(torch.zeros(1, channels, height, width)).shape[1]
+        if dueling:
+            self.value_head = _mlp_head(flat_size, 1)
+            self.advantage_head = _mlp_head(flat_size, num_actions)
+        else:
+            self.q_head = _mlp_head(flat_size, num_actions)
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        # Scale and reorder inside the net so replay and act() can keep compact uint8 NHWC.
+        x = images.permute(0, 3, 1, 2).float() / 255.0
+        features = self.features(x)
+        if not self.dueling:
+            return self.q_head(features)
+        advantages = self.advantage_head(features)
+        # Subtracting the mean advantage makes V and A identifiable (Wang et al. 2016).
+        return self.value_head(features) + advantages - advantages.mean(dim=1, keepdim=True)
+
+    def parameter_count(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+
+def _mlp_head(in_features: int, out_features: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(in_features, 128), nn.ReLU(), nn.Linear(128, out_features))
+
+
+def describe_network(net: QNetwork) -> str:
+    """Layer listing plus parameter count, for the start-of-run log."""
+    return f"{net}\ninput (H, W, C) = {net.image_shape}, parameters = {net.parameter_count():,}"
+
+
+def td_targets(
+    rewards: torch.Tensor,
+    discounts: torch.Tensor,
+    next_q_online: torch.Tensor,
+    next_q_target: torch.Tensor,
+    double_q: bool,
+) -> torch.Tensor:
+    """r + discount * Q'(s', a*). Double DQN picks a* with the online net and evaluates it
+    with the target net (van Hasselt et al. 2016); vanilla DQN takes the target net's max."""
+    if double_q:
+        best_actions = next_q_online.argmax(dim=1, keepdim=True)
+        next_values = next_q_target.gather(1, best_actions).squeeze(1)
+    else:
+        next_values = next_q_target.max(dim=1).values
+    return rewards + discounts * next_values
+
+
+class PendingStep(NamedTuple):
+    """A step whose n-step return is still being accumulated."""
+
+    obs: np.ndarray
+    action: int
+    reward: float  # already multiplied by reward_scale
+
+
+class DQNLearner:
+    """Online/target nets, Adam, replay and the n-step accumulator, with exact resume."""
+
+    def __init__(self, cfg: DQNConfig) -> None:
+        self.cfg = cfg
+        torch.set_num_threads(cfg.torch_threads)
+        torch.manual_seed(cfg.seed)
+        self.online = QNetwork(cfg.image_shape, cfg.num_actions, cfg.dueling)
+        self.target = copy.deepcopy(self.online)
+        self.target.requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.learning_rate, eps=cfg.adam_eps)
+        act_seed, replay_seed = np.random.SeedSequence(cfg.seed).spawn(2)
+        self.act_rng = np.random.default_rng(act_seed)
+        self.replay = ReplayBuffer(cfg.buffer_size, cfg.image_shape, replay_seed)
+        self.pending: deque[PendingStep] = deque()
+        self.last_next_obs: np.ndarray | None = None
+        self.env_steps = 0
+        self.gradient_steps = 0
+        self.episodes_done = 0
+        self.episodes_discarded = 0
+        self.last_train_env_step = -1  # guards against two updates for one env step
+        self.last_target_sync_env_step = 0
+
+    # ----------------------------------------------------------------- acting
+    def act(self, obs: np.ndarray, epsilon: float) -> tuple[int, np.ndarray]:
+        """Epsilon-greedy action and the online net's Q-values (always, for monitoring)."""
+        self._check_obs(obs, "obs")
+        with torch.no_grad():
+            # The copy also makes read-only camera buffers acceptable to torch.
+            q_values = self.online(torch.from_numpy(np.array(obs, dtype=np.uint8))[None])[0].numpy()
+        if self.act_rng.random() < epsilon:
+            action = int(self.act_rng.integers(self.cfg.num_actions))
+        else:
+            action = int(np.argmax(q_values))
+        return action, q_values.astype(np.float32, copy=False)
+
+    # ------------------------------------------------------------ experience
+    def observe(
+        self,
+        obs: np.ndarray,
+        action: int,
+        reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+    ) -> None:
+        """Feed one env transition; n-step transitions go to replay when complete."""
+        self._check_obs(obs, "obs")
+        self._check_obs(next_obs, "next_obs")
+        if not 0 <= action < self.cfg.num_actions:
+            raise ValueError(f"action {action} outside [0, {self.cfg.num_actions})")
+        self.pending.append(PendingStep(np.array(obs, dtype=np.uint8), int(action), float(reward) * self.cfg.reward_scale))
+        self.last_next_obs = np.array(next_obs, dtype=np.uint8)
+        self.env_steps += 1
+        if terminated:
+            self._flush_pending(bootstrap=False)
+        elif truncated:
+            self._flush_pending(bootstrap=True)
+        elif len(self.pending) == self.cfg.n_step:
+            self._emit_oldest(bootstrap=True)
+        if terminated or truncated:
+            self.episodes_done += 1
+
+    def discard_pending(self) -> None:
+        """The episode broke off (e.g. observation timeout) without a final transition.
+
+        The broken transition was never observed, so the pending steps are flushed with a
+        bootstrap from the last next_obs we did see; the episode is not counted as done
+        (the trainer retries it) but in ``episodes_discarded``.
+        """
+        self._flush_pending(bootstrap=True)
+        self.episodes_discarded += 1
+
+    def _emit_oldest(self, bootstrap: bool) -> None:
+        """Store the oldest pending step's return over all steps pending after it."""
+        assert self.last_next_obs is not None
+        discounted_return = sum(step.reward * self.cfg.gamma**k for k, step in enumerate(self.pending))
+        discount = self.cfg.gamma ** len(self.pending) if bootstrap else 0.0
+        oldest = self.pending.popleft()
+        self.replay.add(oldest.obs, oldest.action, discounted_return, self.last_next_obs, discount)
+
+    def _flush_pending(self, bootstrap: bool) -> None:
+        while self.pending:
+            self._emit_oldest(bootstrap)
+        self.last_next_obs = None
+
+    # -------------------------------------------------------------- learning
+    def train_step_if_due(self) -> float | None:
+        """One gradient step when due (returns its loss), and the target copy when due."""
+        loss = None
+        if self._train_due():
+            self.last_train_env_step = self.env_steps
+            loss = self.train_step(self.replay.sample(self.cfg.batch_size))
+        # Counted in env steps and independent of training: a copy every
+        # target_update_interval env steps, even if some calls were skipped.
+        interval = self.cfg.target_update_interval
+        if self.env_steps // interval > self.last_target_sync_env_step // interval:
+            self.sync_target()
+        return loss
+
+    def _train_due(self) -> bool:
+        return (
+            self.env_steps >= self.cfg.learning_starts
+            and len(self.replay) >= self.cfg.batch_size
+            and self.env_steps % self.cfg.train_frequency == 0
+            and self.env_steps != self.last_train_env_step
+        )
+
+    def sync_target(self) -> None:
+        self.target.load_state_dict(self.online.state_dict())
+        self.last_target_sync_env_step = self.env_steps
+
+    def train_step(self, batch: ReplayBatch) -> float:
+        """Sample given: no_grad target, gather Q(s, a), loss, backward, clip, step."""
+        with torch.no_grad():
+            next_q_target = self.target(batch.next_observations)
+            next_q_online = self.online(batch.next_observations) if self.cfg.double_q else next_q_target
+            targets = td_targets(batch.rewards, batch.discounts, next_q_online, next_q_target, self.cfg.double_q)
+        q_taken = self.online(batch.observations).gather(1, batch.actions.unsqueeze(1)).squeeze(1)
+        if self.cfg.loss == "huber":
+            loss = F.smooth_l1_loss(q_taken, targets)
+        else:
+            loss = F.mse_loss(q_taken, targets)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.cfg.max_grad_norm is not None:
+            nn.utils.clip_grad_norm_(self.online.parameters(), self.cfg.max_grad_norm)
+        self.optimizer.step()
+        self.gradient_steps += 1
+        return float(loss.item())
+
+    # ---------------------------------------------------------- persistence
+    def state_dict(self, include_replay_storage: bool = True) -> dict[str, Any]:
+        """Everything for a bit-identical CPU resume, safe for torch.load(weights_only=True).
+
+        With include_replay_storage=False the replay storage is left to a ReplayJournal,
+        which must have been flushed right before (see ReplayJournal).
+        """
+        return {
+            "format_version": STATE_FORMAT_VERSION,
+            "config": self.cfg.to_dict(),
+            "online": self.online.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "counters": self._counters(),
+            "n_step": self._pending_state(),
+            "act_rng": generator_state(self.act_rng),
+            "torch_rng": torch.get_rng_state(),
+            "replay": self.replay.state_dict(include_storage=include_replay_storage),
+        }
+
+    def load_state_dict(self, state: dict[str, Any], journal: ReplayJournal | None = None) -> None:
+        """Resume from ``state_dict()``; pass the journal if replay storage was not included."""
+        self._check_compatible(state)
+        self.online.load_state_dict(state["online"])
+        self.target.load_state_dict(state["target"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        for name, value in state["counters"].items():
+            setattr(self, name, int(value))
+        self._load_pending_state(state["n_step"])
+        set_generator_state(self.act_rng, state["act_rng"])
+        torch.set_rng_state(state["torch_rng"])
+        self._load_replay_state(state["replay"], journal)
+
+    def _check_compatible(self, state: dict[str, Any]) -> None:
+        if state.get("format_version") != STATE_FORMAT_VERSION:
+            raise ValueError(f"state format {state.get('format_version')!r}, expected {STATE_FORMAT_VERSION}")
+        saved, current = state["config"], self.cfg.to_dict()
+        if saved != current:
+            differences = [
+                f"{key}: checkpoint={saved.get(key)!r} current={current.get(key)!r}"
+                for key in sorted(set(saved) | set(current))
+                if saved.get(key) != current.get(key)
+            ]
+            raise ValueError("checkpoint config differs from the learner's config: " + "; ".join(differences))
+
+    def _load_replay_state(self, replay_state: dict[str, Any], journal: ReplayJournal | None) -> None:
+        if "storage" in replay_state:
+            self.replay.load_state_dict(replay_state)
+        elif journal is None:
+            raise ValueError("checkpoint has no replay storage: pass the run's ReplayJournal to load_state_dict")
+        else:
+            journal.restore(self.replay, replay_state)
+
+    def _counters(self) -> dict[str, int]:
+        names = (
+            "env_steps",
+            "gradient_steps",
+            "episodes_done",
+            "episodes_discarded",
+            "last_train_env_step",
+            "last_target_sync_env_step",
+        )
+        return {name: getattr(self, name) for name in names}
+
+    def _pending_state(self) -> dict[str, Any]:
+        return {
+            "steps": [
+                {"obs": torch.from_numpy(step.obs.copy()), "action": step.action, "reward": step.reward}
+                for step in self.pending
+            ],
+            "last_next_obs": None if self.last_next_obs is None else torch.from_numpy(self.last_next_obs.copy()),
+        }
+
+    def _load_pending_state(self, pending_state: dict[str, Any]) -> None:
+        self.pending = deque(
+            PendingStep(step["obs"].numpy().copy(), int(step["action"]), float(step["reward"]))
+            for step in pending_state["steps"]
+        )
+        last = pending_state["last_next_obs"]
+        self.last_next_obs = None if last is None else last.numpy().copy()
+
+    def _check_obs(self, obs: np.ndarray, name: str) -> None:
+        if obs.shape != self.cfg.image_shape or obs.dtype != np.uint8:
+            raise ValueError(
+                f"{name} must be uint8 with shape {self.cfg.image_shape}, got {obs.dtype} {obs.shape}"
+            )

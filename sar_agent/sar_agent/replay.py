@@ -1,0 +1,257 @@
+"""Preallocated uint8 ring replay buffer and its incremental on-disk journal.
+
+Each stored transition is (obs, action, reward, next_obs, discount) where ``reward`` is
+the (possibly n-step, already scaled) return and ``discount`` is the factor applied to the
+bootstrap value: gamma**k for a k-step transition that may bootstrap, 0.0 when the episode
+terminated inside it. The TD target is therefore always ``reward + discount * Q(next_obs)``
+and no separate ``terminated`` flag is stored.
+
+Transitions carry a global index ``g`` (0, 1, 2, ... over the whole run); transition ``g``
+lives in ring slot ``g % capacity``. The journal relies on this to put restored
+transitions back at exactly their original slots.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch
+
+from sar_agent.checkpoint import fsync_directory, generator_state, set_generator_state
+
+_STORAGE_FIELDS = ("observations", "next_observations", "actions", "rewards", "discounts")
+_SEGMENT_PATTERN = re.compile(r"^segment_(\d{6,})\.npz$")
+
+
+class ReplayBatch(NamedTuple):
+    """A sampled minibatch; observations stay uint8 (N,H,W,C) until the network."""
+
+    observations: torch.Tensor
+    actions: torch.Tensor
+    rewards: torch.Tensor
+    next_observations: torch.Tensor
+    discounts: torch.Tensor
+
+
+@dataclass(frozen=True)
+class JournalSegment:
+    """One journal file: the transitions with global indices [start_total, end_total)."""
+
+    segment_id: int
+    start_total: int
+    end_total: int
+
+    def to_list(self) -> list[int]:
+        return [self.segment_id, self.start_total, self.end_total]
+
+    @classmethod
+    def from_list(cls, values: list[int]) -> JournalSegment:
+        segment_id, start_total, end_total = (int(v) for v in values)
+        return cls(segment_id, start_total, end_total)
+
+
+class ReplayBuffer:
+    """SB3-style ring buffer with separate obs/next_obs arrays (simple, memory is fine)."""
+
+    def __init__(self, capacity: int, obs_shape: tuple[int, int, int], seed: int | np.random.SeedSequence) -> None:
+        if capacity < 1:
+            raise ValueError(f"replay capacity must be >= 1, got {capacity}")
+        self.capacity = int(capacity)
+        self.obs_shape = tuple(int(s) for s in obs_shape)
+        self.observations = np.zeros((self.capacity, *self.obs_shape), dtype=np.uint8)
+        self.next_observations = np.zeros((self.capacity, *self.obs_shape), dtype=np.uint8)
+        self.actions = np.zeros(self.capacity, dtype=np.int64)
+        self.rewards = np.zeros(self.capacity, dtype=np.float32)
+        self.discounts = np.zeros(self.capacity, dtype=np.float32)
+        self.pos = 0
+        self.full = False
+        self.total_added = 0
+        # Journal bookkeeping: transitions with global index >= flushed_total are not on
+        # disk yet; journal_segments are the files still needed to rebuild the ring;
+        # retired_segments were dropped at the last flush and are deleted at the next one
+        # (one flush late, so the checkpoint written before that flush still finds them).
+        self.flushed_total = 0
+        self.journal_segments: list[JournalSegment] = []
+        self.retired_segments: list[JournalSegment] = []
+        self.rng = np.random.default_rng(seed)
+
+    def __len__(self) -> int:
+        return self.capacity if self.full else self.pos
+
+    def add(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, discount: float) -> None:
+        self.observations[self.pos] = obs
+        self.next_observations[self.pos] = next_obs
+        self.actions[self.pos] = action
+        self.rewards[self.pos] = reward
+        self.discounts[self.pos] = discount
+        self.pos = (self.pos + 1) % self.capacity
+        self.full = self.full or self.pos == 0
+        self.total_added += 1
+
+    def sample(self, batch_size: int) -> ReplayBatch:
+        """Uniform sample with replacement from the filled part only."""
+        if len(self) == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        indices = self.rng.integers(0, len(self), size=batch_size)
+        return ReplayBatch(
+            observations=torch.from_numpy(self.observations[indices]),
+            actions=torch.from_numpy(self.actions[indices]),
+            rewards=torch.from_numpy(self.rewards[indices]),
+            next_observations=torch.from_numpy(self.next_observations[indices]),
+            discounts=torch.from_numpy(self.discounts[indices]),
+        )
+
+    def live_start_total(self) -> int:
+        """Global index of the oldest transition still in the ring."""
+        return max(0, self.total_added - self.capacity)
+
+    def unflushed_slots(self) -> tuple[int, int]:
+        """Global index range [start, end) of live transitions not yet in the journal."""
+        return max(self.flushed_total, self.live_start_total()), self.total_added
+
+    def state_dict(self, include_storage: bool = True) -> dict[str, Any]:
+        """Weights_only-safe state. Without storage, it must be paired with a journal flush."""
+        if not include_storage and self.flushed_total != self.total_added:
+            raise RuntimeError(
+                f"replay state without storage requested but {self.total_added - self.flushed_total} "
+                "transitions are not journaled yet: call ReplayJournal.flush() first"
+            )
+        state: dict[str, Any] = {
+            "capacity": self.capacity,
+            "obs_shape": self.obs_shape,
+            "pos": self.pos,
+            "full": self.full,
+            "total_added": self.total_added,
+            "flushed_total": self.flushed_total,
+            "journal_segments": [s.to_list() for s in self.journal_segments],
+            "retired_segments": [s.to_list() for s in self.retired_segments],
+            "rng": generator_state(self.rng),
+        }
+        if include_storage:
+            # Copies: the state is a snapshot, the live arrays keep changing.
+            state["storage"] = {name: torch.from_numpy(getattr(self, name).copy()) for name in _STORAGE_FIELDS}
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore counters, RNG and (if present) storage; without storage, arrays are zeroed
+        and the caller (ReplayJournal.restore) refills them."""
+        if int(state["capacity"]) != self.capacity or tuple(state["obs_shape"]) != self.obs_shape:
+            raise ValueError(
+                f"replay state is for capacity={state['capacity']} obs_shape={tuple(state['obs_shape'])}, "
+                f"buffer has capacity={self.capacity} obs_shape={self.obs_shape}"
+            )
+        self.pos = int(state["pos"])
+        self.full = bool(state["full"])
+        self.total_added = int(state["total_added"])
+        self.flushed_total = int(state["flushed_total"])
+        self.journal_segments = [JournalSegment.from_list(s) for s in state["journal_segments"]]
+        self.retired_segments = [JournalSegment.from_list(s) for s in state["retired_segments"]]
+        set_generator_state(self.rng, state["rng"])
+        storage = state.get("storage")
+        for name in _STORAGE_FIELDS:
+            array = getattr(self, name)
+            if storage is None:
+                array.fill(0)
+            else:
+                array[...] = storage[name].numpy()
+
+
+class ReplayJournal:
+    """Incremental on-disk copy of a ReplayBuffer, one compressed segment per flush.
+
+    Protocol (at every episode end)::
+
+        journal.flush(buffer, segment_id=episode)          # new transitions -> disk
+        save_checkpoint(path, {..., "replay": buffer.state_dict(include_storage=False)})
+
+    and on resume ``journal.restore(buffer, checkpoint["replay"])``. A crash between the two
+    steps leaves a segment the checkpoint doesn't know about; restore ignores and deletes
+    it, and segments are deleted one flush late so the previous checkpoint stays usable.
+    """
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+
+    def segment_path(self, segment_id: int) -> Path:
+        return self.directory / f"segment_{segment_id:06d}.npz"
+
+    def flush(self, buffer: ReplayBuffer, segment_id: int) -> None:
+        """Write transitions added since the previous flush; prune dead segments."""
+        if buffer.journal_segments and segment_id <= buffer.journal_segments[-1].segment_id:
+            raise ValueError(
+                f"segment_id must increase: got {segment_id}, last is {buffer.journal_segments[-1].segment_id}"
+            )
+        start_total, end_total = buffer.unflushed_slots()
+        if end_total > start_total:
+            self._write_segment(buffer, segment_id, start_total, end_total)
+            buffer.journal_segments.append(JournalSegment(segment_id, start_total, end_total))
+        buffer.flushed_total = buffer.total_added
+        for segment in buffer.retired_segments:
+            self.segment_path(segment.segment_id).unlink(missing_ok=True)
+        live_start = buffer.live_start_total()
+        # A segment whose every transition has been overwritten can't contribute anymore.
+        buffer.retired_segments = [s for s in buffer.journal_segments if s.end_total <= live_start]
+        buffer.journal_segments = [s for s in buffer.journal_segments if s.end_total > live_start]
+        fsync_directory(self.directory)
+
+    def _write_segment(self, buffer: ReplayBuffer, segment_id: int, start_total: int, end_total: int) -> None:
+        slots = np.arange(start_total, end_total) % buffer.capacity
+        fd, tmp_name = tempfile.mkstemp(dir=self.directory, prefix=".segment.", suffix=".tmp")
+        tmp_path = Path(tmp_name)
+        try:
+            with os.fdopen(fd, "wb") as tmp_file:
+                np.savez_compressed(
+                    tmp_file,
+                    start_total=np.int64(start_total),
+                    end_total=np.int64(end_total),
+                    **{name: getattr(buffer, name)[slots] for name in _STORAGE_FIELDS},
+                )
+                tmp_file.flush()
+                os.fsync(tmp_file.fileno())
+            os.replace(tmp_path, self.segment_path(segment_id))
+        except BaseException:
+            tmp_path.unlink(missing_ok=True)
+            raise
+
+    def restore(self, buffer: ReplayBuffer, state: dict[str, Any]) -> None:
+        """Rebuild ``buffer`` byte-identically from its small state and the live segments."""
+        buffer.load_state_dict({**state, "storage": None})
+        live_start = buffer.live_start_total()
+        restored = 0
+        for segment in buffer.journal_segments:
+            restored += self._load_segment(buffer, segment, live_start)
+        if restored != len(buffer):
+            raise RuntimeError(f"journal restored {restored} transitions, buffer state expects {len(buffer)}")
+        self._delete_unreferenced_segments(buffer)
+
+    def _load_segment(self, buffer: ReplayBuffer, segment: JournalSegment, live_start: int) -> int:
+        path = self.segment_path(segment.segment_id)
+        if not path.is_file():
+            raise FileNotFoundError(f"replay journal segment {path} needed by the checkpoint is missing")
+        with np.load(path) as data:
+            if (int(data["start_total"]), int(data["end_total"])) != (segment.start_total, segment.end_total):
+                raise RuntimeError(f"{path} holds other transitions than the checkpoint expects")
+            global_indices = np.arange(segment.start_total, segment.end_total)
+            still_live = global_indices >= live_start
+            slots = global_indices[still_live] % buffer.capacity
+            for name in _STORAGE_FIELDS:
+                getattr(buffer, name)[slots] = data[name][still_live]
+        return int(still_live.sum())
+
+    def _delete_unreferenced_segments(self, buffer: ReplayBuffer) -> None:
+        """Drop segments written after the checkpoint (crash before it was saved) and leftovers."""
+        referenced = {s.segment_id for s in buffer.journal_segments}
+        for path in self.directory.iterdir():
+            match = _SEGMENT_PATTERN.match(path.name)
+            if match and int(match.group(1)) not in referenced:
+                path.unlink()
+            elif path.name.startswith(".segment.") and path.name.endswith(".tmp"):
+                path.unlink()
+        fsync_directory(self.directory)

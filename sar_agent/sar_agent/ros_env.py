@@ -1,0 +1,278 @@
+"""``RosEnv``: the rescue task over the simulator's (or a real e-puck's) ROS 2 topics.
+
+Same Gymnasium API as ``DirectEnv``. It owns subscriptions on a node that someone else spins in a
+background thread; its methods block the calling (training) thread only.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from sar_agent.envs import ArenaSequence, observation_space, task_for_episode
+from sar_agent.task import ACTIONS, EpisodeTracker, TaskConfig
+from sar_msgs_py import names, qos
+from sar_msgs_py.conversions import MessageError, image_to_array, pose_to_xy_yaw, time_to_nanoseconds, \
+    wheel_speeds_to_twist
+
+LOCKSTEP, REALTIME = "lockstep", "realtime"
+# Called with every message the env receives or sends, for a recorder: (topic, message, stamp_ns).
+MessageTap = Callable[[str, Any, int], None]
+
+
+@dataclass(frozen=True)
+class RosEnvConfig:
+    image_width: int = 52
+    image_height: int = 39
+    mode: str = LOCKSTEP  # lockstep: one observation per command; realtime: hold for control_period
+    control_period: float = 0.5  # s of sim time per action in realtime mode
+    command_topic: str = names.TOPIC_CMD_VEL  # or names.TOPIC_WHEEL_VELOCITIES
+    observation_timeout: float = 5.0  # s of wall time before a step is given up
+    service_timeout: float = 10.0  # s of wall time for the simulator's reset/parameter services
+    sim_node: str = names.SIM_NODE_NAME  # whose seed/arena_index parameters pick the arena
+
+    def __post_init__(self) -> None:
+        if self.mode not in (LOCKSTEP, REALTIME):
+            raise ValueError(f"mode must be '{LOCKSTEP}' or '{REALTIME}', got '{self.mode}'")
+        if self.command_topic not in (names.TOPIC_CMD_VEL, names.TOPIC_WHEEL_VELOCITIES):
+            raise ValueError(f"command_topic must be cmd_vel or wheel_velocities, got '{self.command_topic}'")
+        if self.observation_timeout <= 0 or self.service_timeout <= 0 or self.control_period <= 0:
+            raise ValueError("timeouts and control_period must be positive")
+
+
+@dataclass
+class _Observation:
+    stamp_ns: int
+    image: np.ndarray | None = None
+    robot_pose: tuple[float, float, float] | None = None
+    victim_xy: tuple[float, float] | None = None
+
+    def complete(self) -> bool:
+        return self.image is not None and self.robot_pose is not None and self.victim_xy is not None
+
+
+class RosEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"]}
+
+    def __init__(self, node: Node, config: RosEnvConfig | None = None, task_config: TaskConfig | None = None,
+                 tap: MessageTap | None = None) -> None:
+        self.node = node
+        self.config = config or RosEnvConfig()
+        self.task_config = task_config or TaskConfig()
+        self.observation_space = observation_space(self.config.image_height, self.config.image_width)
+        self.action_space = gym.spaces.Discrete(len(ACTIONS))
+        self.counters: Counter[str] = Counter()
+        self._tap = tap
+        self._arenas = ArenaSequence()
+        self._condition = threading.Condition()
+        self._partial: dict[int, _Observation] = {}
+        self._latest: _Observation | None = None
+        self._tracker: EpisodeTracker | None = None
+        self._awaited_after_ns = -1
+        self._awaited_from_ns = 0
+        self._arena = (0, 0)
+        self.stamp_ns = 0  # sim time of the latest observation returned (not in info: see DirectEnv)
+        self._create_interfaces()
+
+    # --- interfaces ------------------------------------------------------------------------
+    def _create_interfaces(self) -> None:
+        node, cfg = self.node, self.config
+        node.create_subscription(Image, names.TOPIC_IMAGE, self._on_image, qos.SENSOR_QOS)
+        node.create_subscription(Odometry, names.TOPIC_ODOM, self._on_odom, qos.SENSOR_QOS)
+        node.create_subscription(PoseStamped, names.TOPIC_VICTIM_POSE, self._on_victim, qos.SENSOR_QOS)
+        node.create_subscription(MarkerArray, names.TOPIC_ARENA_MARKERS, self._on_markers, qos.LATCHED_QOS)
+        command_type = Twist if cfg.command_topic == names.TOPIC_CMD_VEL else Float64MultiArray
+        self._command_pub = node.create_publisher(command_type, cfg.command_topic, qos.COMMAND_QOS)
+        self._reset_client = node.create_client(Trigger, names.SERVICE_RESET)
+        self._parameter_client = node.create_client(SetParameters, f"{cfg.sim_node}/set_parameters")
+
+    def _reject(self, topic: str, error: Exception) -> None:
+        self.counters[f"rejected_{topic}"] += 1
+        self.node.get_logger().warn(f"dropped {topic} ({self.counters[f'rejected_{topic}']} so far): {error}",
+                                    throttle_duration_sec=2.0)
+
+    def _store(self, stamp_ns: int, **fields: Any) -> None:
+        with self._condition:
+            observation = self._partial.setdefault(stamp_ns, _Observation(stamp_ns))
+            for name, value in fields.items():
+                setattr(observation, name, value)
+            if observation.complete() and (self._latest is None or stamp_ns > self._latest.stamp_ns):
+                self._latest = observation
+                # Older partial sets can never complete usefully any more.
+                self._partial = {s: o for s, o in self._partial.items() if s > stamp_ns}
+                self._condition.notify_all()
+            elif len(self._partial) > 64:  # a topic went silent: do not grow without bound
+                self._partial.pop(min(self._partial))
+
+    def _on_image(self, msg: Image) -> None:
+        try:
+            image = image_to_array(msg, (self.config.image_height, self.config.image_width))
+        except MessageError as error:
+            return self._reject(names.TOPIC_IMAGE, error)
+        stamp = time_to_nanoseconds(msg.header.stamp)
+        self._emit(names.TOPIC_IMAGE, msg, stamp)
+        self._store(stamp, image=image)
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            pose = pose_to_xy_yaw(msg.pose.pose)
+        except MessageError as error:
+            return self._reject(names.TOPIC_ODOM, error)
+        stamp = time_to_nanoseconds(msg.header.stamp)
+        self._emit(names.TOPIC_ODOM, msg, stamp)
+        self._store(stamp, robot_pose=pose)
+
+    def _on_victim(self, msg: PoseStamped) -> None:
+        try:
+            x, y, _ = pose_to_xy_yaw(msg.pose)
+        except MessageError as error:
+            return self._reject(names.TOPIC_VICTIM_POSE, error)
+        stamp = time_to_nanoseconds(msg.header.stamp)
+        self._emit(names.TOPIC_VICTIM_POSE, msg, stamp)
+        self._store(stamp, victim_xy=(x, y))
+
+    def _on_markers(self, msg: MarkerArray) -> None:
+        self.last_markers = msg
+        stamp = time_to_nanoseconds(msg.markers[-1].header.stamp) if msg.markers else 0
+        self._emit(names.TOPIC_ARENA_MARKERS, msg, stamp)
+
+    def _emit(self, topic: str, msg: Any, stamp_ns: int) -> None:
+        if self._tap is not None:
+            self._tap(topic, msg, stamp_ns)
+
+    # --- waiting ---------------------------------------------------------------------------
+    def _check_running(self) -> None:
+        """A shut-down context (Ctrl-C) ends the episode at once, not as an observation timeout."""
+        if not self.node.context.ok():
+            raise ExternalShutdownException()
+
+    def _wait_for(self, predicate: Callable[[_Observation], bool], timeout: float) -> _Observation | None:
+        deadline = time.monotonic() + timeout
+        with self._condition:
+            while True:
+                self._check_running()
+                if self._latest is not None and predicate(self._latest):
+                    return self._latest
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return None
+                self._condition.wait(min(remaining, 0.1))
+
+    def _call(self, client: Any, request: Any, what: str) -> Any:
+        if not client.wait_for_service(timeout_sec=self.config.service_timeout):
+            self._check_running()
+            raise TimeoutError(f"{what}: service {client.srv_name} not available after "
+                               f"{self.config.service_timeout} s (is sim_node running?)")
+        done = threading.Event()
+        future = client.call_async(request)
+        future.add_done_callback(lambda _f: done.set())
+        deadline = time.monotonic() + self.config.service_timeout
+        while not done.wait(min(0.1, max(0.0, deadline - time.monotonic()))):
+            self._check_running()
+            if time.monotonic() >= deadline:
+                raise TimeoutError(f"{what}: no answer from {client.srv_name} in {self.config.service_timeout} s")
+        return future.result()
+
+    def _select_arena(self, arena_seed: int, arena_index: int) -> None:
+        def integer(name: str, value: int) -> ParameterMsg:
+            return ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_INTEGER,
+                                                                integer_value=value))
+        request = SetParameters.Request(parameters=[integer("seed", arena_seed),
+                                                    integer("arena_index", arena_index)])
+        response = self._call(self._parameter_client, request, "choosing the arena")
+        failures = [r.reason for r in response.results if not r.successful]
+        if failures:
+            raise RuntimeError(f"simulator refused the arena parameters: {failures}")
+
+    # --- Gymnasium API ---------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._arena = self._arenas.choose(seed, options)
+        self._select_arena(*self._arena)
+        response = self._call(self._reset_client, Trigger.Request(), "reset")
+        if not response.success:
+            raise RuntimeError(f"simulator reset failed: {response.message}")
+        match = re.search(r"stamp_ns=(\d+)", response.message)
+        first_stamp = int(match.group(1)) if match else 0
+        observation = self._wait_for(lambda o: o.stamp_ns >= first_stamp, self.config.observation_timeout)
+        if observation is None:
+            raise TimeoutError(f"no observation after reset within {self.config.observation_timeout} s")
+        self._tracker = EpisodeTracker(task_for_episode(self.task_config, options), observation.robot_pose[:2],
+                                       observation.victim_xy)
+        self._awaited_after_ns = self.stamp_ns = observation.stamp_ns
+        return observation.image, self._info(observation)
+
+    def step_async(self, action: int) -> None:
+        if self._tracker is None:
+            raise RuntimeError("reset() must be called before step()")
+        if not self.action_space.contains(action):
+            raise ValueError(f"action {action!r} is not in {self.action_space}")
+        wheels = ACTIONS[int(action)].wheels
+        if self.config.command_topic == names.TOPIC_CMD_VEL:
+            command = wheel_speeds_to_twist(wheels)
+        else:
+            command = Float64MultiArray(data=[wheels.left, wheels.right])
+        with self._condition:
+            latest = self._latest.stamp_ns if self._latest is not None else 0
+        self._awaited_from_ns = latest + int(round(self.config.control_period * 1e9))
+        try:
+            self._command_pub.publish(command)
+        except Exception:  # RCLError once the context is shut down (Ctrl-C): not a failure
+            self._check_running()
+            raise
+        self._emit(self.config.command_topic, command, latest)
+
+    def step_wait(self) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._tracker is None:
+            raise RuntimeError("step_wait() without step_async()")
+        if self.config.mode == LOCKSTEP:
+            after = self._awaited_after_ns
+            observation = self._wait_for(lambda o: o.stamp_ns > after, self.config.observation_timeout)
+        else:
+            start = self._awaited_from_ns
+            observation = self._wait_for(lambda o: o.stamp_ns >= start, self.config.observation_timeout)
+        if observation is None:
+            # The episode ends here; the trainer does not store the transition that spans the gap.
+            self.counters["observation_timeouts"] += 1
+            self.node.get_logger().error(f"no observation within {self.config.observation_timeout} s: "
+                                         "episode truncated", throttle_duration_sec=2.0)
+            with self._condition:
+                last = self._latest
+            info = self._info(last) if last else {}
+            info["timeout"] = True
+            empty = np.zeros(self.observation_space.shape, np.uint8)
+            return (last.image if last else empty), 0.0, False, True, info
+        self._awaited_after_ns = self.stamp_ns = observation.stamp_ns
+        outcome = self._tracker.update(observation.robot_pose[:2], observation.victim_xy)
+        return observation.image, outcome.reward, outcome.success, outcome.truncated, self._info(observation)
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self.step_async(action)
+        return self.step_wait()
+
+    def _info(self, observation: _Observation) -> dict[str, Any]:
+        tracker = self._tracker
+        distance = tracker.distance if tracker else math.dist(observation.robot_pose[:2], observation.victim_xy)
+        return {"distance": distance, "success": bool(tracker.success) if tracker else False,
+                "arena_seed": self._arena[0], "arena_index": self._arena[1], "pose": observation.robot_pose,
+                "victim": observation.victim_xy}

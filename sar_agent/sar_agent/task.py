@@ -1,0 +1,79 @@
+"""The rescue task, computed from poses only (pure, no ROS, no physics).
+
+Everything here needs just the robot's and the victim's positions, so it works unchanged with
+ground truth from the simulator or with motion capture around a real e-puck.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sar_msgs_py.epuck import MAX_WHEEL_SPEED, WheelSpeeds
+
+FULL, HALF, QUARTER = MAX_WHEEL_SPEED, MAX_WHEEL_SPEED / 2.0, MAX_WHEEL_SPEED / 4.0
+
+
+@dataclass(frozen=True)
+class Action:
+    name: str
+    wheels: WheelSpeeds  # rad/s, held for one control period
+
+
+# The paper does not list its actions; five wheel-speed pairs cover driving, arcs and turning on the
+# spot. Over a 0.5 s control period: forward 6.3 cm; an arc 4.7 cm while turning 35 deg; a turn on
+# the spot 17 deg (small enough to aim at a victim 2 px wide).
+ACTIONS: tuple[Action, ...] = (
+    Action("forward", WheelSpeeds(FULL, FULL)),
+    Action("forward_left", WheelSpeeds(HALF, FULL)),
+    Action("forward_right", WheelSpeeds(FULL, HALF)),
+    Action("turn_left", WheelSpeeds(-QUARTER, QUARTER)),
+    Action("turn_right", WheelSpeeds(QUARTER, -QUARTER)),
+)
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    # Centre to centre. Two e-pucks touch at 0.074 m; 0.15 m leaves under 8 cm between them,
+    # "at the victim" for a rescuer, and is reachable without pushing the victim.
+    reach_distance: float = 0.15  # m
+    reward_scale: float = 100.0  # paper eq. 3: reward = 100 * (last_d - current_d)
+    max_steps: int = 1000  # 1000 in training, 400 in evaluation (paper)
+
+    def __post_init__(self) -> None:
+        if self.reach_distance <= 0 or self.max_steps <= 0:
+            raise ValueError("reach_distance and max_steps must be positive")
+
+
+def progress_reward(last_distance: float, distance: float, scale: float = 100.0) -> float:
+    """Paper eq. 3: positive when the robot got closer to the victim."""
+    return scale * (last_distance - distance)
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    reward: float
+    distance: float
+    success: bool  # terminal: the robot reached the victim
+    truncated: bool  # the step limit ran out first
+
+
+class EpisodeTracker:
+    """Distance bookkeeping of one episode: reward, success and truncation per step."""
+
+    def __init__(self, config: TaskConfig, robot_xy: tuple[float, float], victim_xy: tuple[float, float]) -> None:
+        self.config = config
+        self.distance = math.dist(robot_xy, victim_xy)
+        self.steps = 0
+        self.total_reward = 0.0
+        self.success = self.distance <= config.reach_distance
+
+    def update(self, robot_xy: tuple[float, float], victim_xy: tuple[float, float]) -> StepOutcome:
+        distance = math.dist(robot_xy, victim_xy)
+        reward = progress_reward(self.distance, distance, self.config.reward_scale)
+        self.distance = distance
+        self.steps += 1
+        self.total_reward += reward
+        self.success = distance <= self.config.reach_distance
+        truncated = not self.success and self.steps >= self.config.max_steps
+        return StepOutcome(reward, distance, self.success, truncated)

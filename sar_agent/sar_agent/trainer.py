@@ -1,0 +1,301 @@
+"""The paper's protocol as one readable loop: train, evaluate or act at random (pure, no ROS).
+
+The trainer only needs an env with the Gymnasium API plus ``step_async`` / ``step_wait``; it works
+the same on ``DirectEnv`` (in-process) and ``RosEnv`` (over the simulator's topics).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from sar_agent.checkpoint import load_checkpoint, save_checkpoint
+from sar_agent.dqn import DQNConfig, DQNLearner, epsilon_at, make_config
+from sar_agent.replay import ReplayJournal
+
+TRAIN, EVAL, RANDOM = "train", "eval", "random"
+CHECKPOINT_NAME = "checkpoint.pt"
+EVAL_SEED_OFFSET = 1_000_000  # evaluation arenas come from a seed training never uses
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    mode: str = TRAIN
+    episodes: int = 400  # training episodes (paper: 8 parts of 50)
+    episodes_per_part: int = 50
+    eval_episodes: int = 40  # paper: 40
+    max_steps: int = 0  # 0: the paper's limit, 1000 in training and 400 in evaluation
+    seed: int = 0  # training arenas are (seed, episode index)
+    eval_seed: int = -1  # -1: seed + 1_000_000
+    eval_epsilon: float = 0.0  # greedy evaluation, as in the paper
+    output_dir: Path = Path("runs/default")
+    checkpoint: Path | None = None  # weights to evaluate (eval mode); default: output_dir/checkpoint.pt
+
+    def __post_init__(self) -> None:
+        if self.mode not in (TRAIN, EVAL, RANDOM):
+            raise ValueError(f"mode must be one of train, eval, random; got '{self.mode}'")
+        if self.episodes < 0 or self.eval_episodes < 0 or self.episodes_per_part <= 0 or self.max_steps < 0:
+            raise ValueError("episode counts and max_steps must be non-negative (episodes_per_part positive)")
+        if not 0.0 <= self.eval_epsilon <= 1.0:
+            raise ValueError(f"eval_epsilon must be in [0, 1], got {self.eval_epsilon}")
+
+    @property
+    def step_limit(self) -> int:
+        return self.max_steps or (1000 if self.mode == TRAIN else 400)
+
+    @property
+    def episode_count(self) -> int:
+        return self.episodes if self.mode == TRAIN else self.eval_episodes
+
+    @property
+    def arena_seed(self) -> int:
+        if self.mode == TRAIN:
+            return self.seed
+        return self.eval_seed if self.eval_seed >= 0 else self.seed + EVAL_SEED_OFFSET
+
+
+@dataclass
+class StepRecord:
+    mode: str
+    episode: int
+    step: int  # 1-based: the step just taken
+    action: int
+    reward: float
+    epsilon: float
+    q_values: list[float]
+    distance: float
+    stamp_ns: int
+
+
+@dataclass
+class EpisodeRecord:
+    mode: str
+    part: int
+    episode: int
+    steps: int
+    success: bool
+    episode_return: float
+    epsilon: float
+    loss: float  # mean training loss over the episode, nan when nothing was learned
+    arena_seed: int
+    arena_index: int
+    steps_per_second: float
+    wall_time: float  # s, this episode
+    final_distance: float
+    timed_out: bool = False  # an observation never came: the episode was cut short
+
+
+class RunHooks(Protocol):
+    def on_episode_start(self, mode: str, episode: int) -> None: ...  # before the env resets
+    def on_step(self, record: StepRecord) -> None: ...
+    def on_episode_end(self, record: EpisodeRecord) -> None: ...
+
+
+class NoHooks:
+    def on_episode_start(self, mode: str, episode: int) -> None:
+        pass
+
+    def on_step(self, record: StepRecord) -> None:
+        pass
+
+    def on_episode_end(self, record: EpisodeRecord) -> None:
+        pass
+
+
+def config_from_state(state: dict[str, Any], fallback: DQNConfig) -> DQNConfig:
+    """The learner config a checkpoint was trained with (evaluation must use the same network)."""
+    saved = dict(state.get("config", {}))
+    if not saved:
+        return fallback
+    preset = saved.pop("preset")
+    return make_config(preset, **saved)
+
+
+def format_episode(record: EpisodeRecord, total: int, eta_seconds: float) -> str:
+    """One log line per episode: part, episode, epsilon, steps, success, return, loss, speed, ETA."""
+    return (f"[{record.mode}] part {record.part + 1} ep {record.episode + 1:4d}/{total} "
+            f"eps {record.epsilon:.2f} steps {record.steps:4d} success {int(record.success)} "
+            f"return {record.episode_return:8.2f} loss {record.loss:8.4f} "
+            f"{record.steps_per_second:6.1f} steps/s ETA {eta_seconds / 60:5.1f} min"
+            + (" (observation timeout)" if record.timed_out else ""))
+
+
+def summarize(records: list[EpisodeRecord]) -> dict[str, float]:
+    """The paper's Table 2 numbers: average steps, success rate, minimum steps of a success."""
+    if not records:
+        return {"episodes": 0, "average_steps": math.nan, "success_rate": math.nan, "minimum_steps": math.nan}
+    successes = [r.steps for r in records if r.success]
+    return {"episodes": len(records), "average_steps": float(np.mean([r.steps for r in records])),
+            "success_rate": len(successes) / len(records),
+            "minimum_steps": float(min(successes)) if successes else math.nan}
+
+
+def per_part(records: list[EpisodeRecord], episodes_per_part: int) -> list[dict[str, float]]:
+    """The paper's Table 1: per training part, success rate and minimum steps."""
+    parts: dict[int, list[EpisodeRecord]] = {}
+    for record in records:
+        parts.setdefault(record.episode // episodes_per_part, []).append(record)
+    return [{"part": p, "first_episode": p * episodes_per_part, **summarize(rs)} for p, rs in sorted(parts.items())]
+
+
+def write_episode_log(path: Path, records: list[EpisodeRecord]) -> None:
+    """The whole CSV log, written atomically (a crash leaves the previous complete log)."""
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=[f.name for f in fields(EpisodeRecord)])
+        writer.writeheader()
+        for record in records:
+            writer.writerow(asdict(record))
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
+@dataclass
+class Runner:
+    """Runs one mode of the protocol on an env; resumable in train mode."""
+
+    env: Any
+    run: RunConfig
+    dqn: DQNConfig
+    hooks: RunHooks = field(default_factory=NoHooks)
+    log: Callable[[str], None] = print
+    should_stop: Callable[[], bool] = lambda: False
+    records: list[EpisodeRecord] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.run.output_dir.mkdir(parents=True, exist_ok=True)
+        self.learner = DQNLearner(self.dqn) if self.run.mode != RANDOM else None
+        self.journal = ReplayJournal(self.run.output_dir / "replay")
+        self._random_actions = np.random.default_rng(np.random.SeedSequence([self.run.seed, 7]))
+        self.next_episode = 0
+
+    # --- set-up ---------------------------------------------------------------------------
+    def prepare(self) -> None:
+        """Resume a training run from its checkpoint, or load the weights to evaluate."""
+        path = self.run.output_dir / CHECKPOINT_NAME
+        if self.run.mode == TRAIN and path.exists():
+            payload = load_checkpoint(path)
+            self.learner.load_state_dict(payload["learner"], journal=self.journal)
+            self.records = [EpisodeRecord(**row) for row in payload["records"]]
+            self.next_episode = int(payload["next_episode"])
+            self.log(f"resumed from {path} at episode {self.next_episode} "
+                     f"({len(self.learner.replay)} transitions in replay)")
+        elif self.run.mode == EVAL:
+            source = self.run.checkpoint or path
+            if not source.exists():
+                raise FileNotFoundError(f"no checkpoint to evaluate at {source}")
+            weights = load_checkpoint(source)["learner"]
+            self.learner = DQNLearner(config_from_state(weights, self.dqn))
+            self.learner.online.load_state_dict(weights["online"])
+            self.log(f"evaluating {source} (preset {self.learner.cfg.preset})")
+
+    # --- the loop -------------------------------------------------------------------------
+    def execute(self) -> list[EpisodeRecord]:
+        self.prepare()
+        total, started = self.run.episode_count, time.perf_counter()
+        done_at_start = self.next_episode
+        while self.next_episode < total and not self.should_stop():
+            record = self._run_episode(self.next_episode)
+            self.records.append(record)
+            self.next_episode += 1
+            self._persist()
+            self.hooks.on_episode_end(record)
+            done = self.next_episode - done_at_start
+            eta = (time.perf_counter() - started) / done * (total - self.next_episode)
+            self.log(format_episode(record, total, eta))
+        if self.next_episode >= total:
+            self.write_summary(sum(r.wall_time for r in self.records))
+        return self.records
+
+    def _epsilon(self, episode: int) -> float:
+        if self.run.mode == TRAIN:
+            return epsilon_at(episode, self.dqn)
+        return 1.0 if self.run.mode == RANDOM else self.run.eval_epsilon
+
+    def _stamp(self, info: dict[str, Any]) -> int:
+        """Sim time of the env's latest observation (an env attribute: info must not depend on history)."""
+        return int(getattr(self.env, "stamp_ns", info.get("stamp_ns", 0)))
+
+    def _act(self, obs: np.ndarray, epsilon: float) -> tuple[int, list[float]]:
+        if self.learner is None:
+            return int(self._random_actions.integers(self.env.action_space.n)), []
+        action, q_values = self.learner.act(obs, epsilon)
+        return action, [float(q) for q in q_values]
+
+    def _run_episode(self, episode: int) -> EpisodeRecord:
+        mode, training = self.run.mode, self.run.mode == TRAIN
+        epsilon = self._epsilon(episode)
+        options = {"arena_seed": self.run.arena_seed, "arena_index": episode, "max_steps": self.run.step_limit}
+        self.hooks.on_episode_start(mode, episode)  # first, so a recorder sees the reset too
+        obs, info = self.env.reset(options=options)
+        started, losses = time.perf_counter(), []
+        episode_return, steps, success, timed_out = 0.0, 0, False, False
+        distance = float(info.get("distance", math.nan))
+        while True:
+            action, q_values = self._act(obs, epsilon)
+            self.env.step_async(action)
+            # Learn while the simulator (another process, under ROS) moves the robot.
+            loss = self.learner.train_step_if_due() if training else None
+            next_obs, reward, terminated, truncated, info = self.env.step_wait()
+            if info.get("timeout"):
+                timed_out = True
+                if training:
+                    self.learner.discard_pending()  # the transition spanning the gap is not stored
+                break
+            steps += 1
+            if training:
+                self.learner.observe(obs, action, reward, next_obs, terminated, truncated)
+            if loss is not None:
+                losses.append(loss)
+            episode_return += reward
+            distance = float(info.get("distance", math.nan))
+            self.hooks.on_step(StepRecord(mode, episode, steps, action, float(reward), epsilon, q_values,
+                                          distance, self._stamp(info)))
+            obs = next_obs
+            if terminated or truncated:
+                success = bool(terminated)
+                break
+        wall = time.perf_counter() - started
+        return EpisodeRecord(mode, episode // self.run.episodes_per_part, episode, steps, success,
+                             float(episode_return), epsilon, float(np.mean(losses)) if losses else math.nan,
+                             self.run.arena_seed, episode, steps / wall if wall > 0 else 0.0, wall,
+                             distance, timed_out)
+
+    # --- persistence ----------------------------------------------------------------------
+    def _persist(self) -> None:
+        out = self.run.output_dir
+        if self.run.mode == TRAIN:
+            # Journal first, checkpoint second: a crash in between leaves a journal segment the
+            # checkpoint does not reference, which restore ignores.
+            self.journal.flush(self.learner.replay, self.next_episode - 1)
+            save_checkpoint(out / CHECKPOINT_NAME, {
+                "learner": self.learner.state_dict(include_replay_storage=False),
+                "records": [asdict(r) for r in self.records], "next_episode": self.next_episode})
+        write_episode_log(out / f"{self.log_stem}.csv", self.records)
+
+    @property
+    def log_stem(self) -> str:
+        """train -> episodes; eval with 40 episodes -> eval_40; random -> random_40."""
+        return "episodes" if self.run.mode == TRAIN else f"{self.run.mode}_{self.run.eval_episodes}"
+
+    def write_summary(self, wall_time: float) -> dict[str, Any]:
+        """The run's tables as JSON next to its CSV log (what README tables are made from)."""
+        summary = {"mode": self.run.mode, "preset": self.learner.cfg.preset if self.learner else "random",
+                   "arena_seed": self.run.arena_seed, "step_limit": self.run.step_limit,
+                   "wall_time_s": wall_time, "table2": summarize(self.records)}
+        if self.run.mode == TRAIN:
+            summary["table1"] = per_part(self.records, self.run.episodes_per_part)
+        path = self.run.output_dir / f"{self.log_stem}_summary.json"
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(summary, indent=2, default=float))
+        os.replace(tmp, path)
+        return summary

@@ -1,0 +1,16 @@
+# Default parameters of sim_node (ros2 run sar_sim sim_node --ros-args --params-file <this file>).
+sar_sim:
+  ros__parameters:
+    seed: 0
+    arena_index: -1
+    mode: lockstep
+    control_period: 0.5
+    real_time_factor: 1.0
+    camera_hz: 10.0
+    image_width: 52
+    image_height: 39
+    horizontal_fov: 0.84
+    num_obstacles: 20
+    physics_hz: 120
+    dynamic_obstacles: false
+    distinct_wall_colours: true

@@ -1,0 +1,265 @@
+"""``sim_node``: the PyBullet e-puck world behind the real robot's ROS 2 topics.
+
+Thin adapter: declares parameters, converts messages and dispatches to ``sar_sim.world``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, replace
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from visualization_msgs.msg import MarkerArray
+
+from sar_msgs_py import names, qos
+from sar_msgs_py.conversions import MessageError, array_to_image, twist_to_wheel_speeds, \
+    wheel_array_to_speeds
+from sar_msgs_py.epuck import WheelSpeeds
+from sar_sim import ros_conversions as convert
+from sar_sim.arena import generate_arena
+from sar_sim.camera import intrinsics
+from sar_sim.config import ArenaConfig, SimConfig
+from sar_sim.world import World, wall_colours
+
+LOCKSTEP, REALTIME = "lockstep", "realtime"
+STOPPED = WheelSpeeds(0.0, 0.0)
+# Parameters that may change while the node runs; the rest shape the world and are read-only.
+DYNAMIC_PARAMETERS = {"seed", "arena_index"}
+
+
+@dataclass(frozen=True)
+class SimNodeConfig:
+    mode: str = LOCKSTEP
+    real_time_factor: float = 1.0  # realtime only: simulated seconds per wall second
+    camera_hz: float = 10.0  # realtime only: camera frames per simulated second
+    watchdog_timeout: float = 1.0  # realtime only: s of sim time without a command before stopping
+    status_period: float = 1.0  # s of wall time between status messages
+
+    def __post_init__(self) -> None:
+        if self.mode not in (LOCKSTEP, REALTIME):
+            raise ValueError(f"mode must be '{LOCKSTEP}' or '{REALTIME}', got '{self.mode}'")
+
+
+def _int_range(low: int, high: int) -> list[IntegerRange]:
+    return [IntegerRange(from_value=low, to_value=high, step=1)]
+
+
+def _float_range(low: float, high: float) -> list[FloatingPointRange]:
+    return [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
+
+
+class SimNode(Node):
+    def __init__(self) -> None:
+        super().__init__(names.SIM_NODE_NAME)
+        self.sim_config, self.node_config = self._declare_parameters()
+        self._world = World(self.sim_config)
+        self._intrinsics = intrinsics(self.sim_config.image_width, self.sim_config.image_height,
+                                      self.sim_config.horizontal_fov)
+        self.counters: Counter[str] = Counter()
+        self._command = STOPPED
+        self._last_command_ns = 0
+        self._next_arena_index = 0
+        self._create_interfaces()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._reset_world()
+        self.create_timer(self.node_config.status_period, self._publish_status)
+        if self.node_config.mode == REALTIME:
+            frame_period = 1.0 / self.node_config.camera_hz
+            self._substeps_per_frame = max(1, round(self.sim_config.physics_hz * frame_period))
+            self.create_timer(frame_period / self.node_config.real_time_factor, self._on_realtime_tick)
+        self.get_logger().info(
+            f"sar_sim ready: mode={self.node_config.mode} control_period={self.sim_config.control_period}s "
+            f"physics_hz={self.sim_config.physics_hz} camera {self.sim_config.image_width}x"
+            f"{self.sim_config.image_height} obstacles={self.sim_config.arena.num_obstacles}")
+
+    # --- parameters ------------------------------------------------------------------------
+    def _declare(self, name: str, default: object, description: str, **ranges: object) -> object:
+        descriptor = ParameterDescriptor(description=description, read_only=name not in DYNAMIC_PARAMETERS,
+                                         **ranges)
+        return self.declare_parameter(name, default, descriptor).value
+
+    def _declare_parameters(self) -> tuple[SimConfig, SimNodeConfig]:
+        defaults, arena, node_defaults = SimConfig(), ArenaConfig(), SimNodeConfig()
+        self._declare("seed", 0, "arena sequence seed; arena k is a pure function of (seed, k)",
+                      integer_range=_int_range(0, 2**31 - 1))
+        self._declare("arena_index", -1, "arena built by the next reset; -1 = the one after the last",
+                      integer_range=_int_range(-1, 2**31 - 1))
+        mode = self._declare("mode", node_defaults.mode, "lockstep: one control period per command; "
+                             "realtime: free-running at real_time_factor")
+        control_period = self._declare("control_period", defaults.control_period, "s per command (lockstep)",
+                                       floating_point_range=_float_range(0.01, 10.0))
+        rtf = self._declare("real_time_factor", node_defaults.real_time_factor, "sim s per wall s (realtime)",
+                            floating_point_range=_float_range(0.01, 100.0))
+        camera_hz = self._declare("camera_hz", node_defaults.camera_hz, "frames per sim s (realtime)",
+                                  floating_point_range=_float_range(0.5, 120.0))
+        width = self._declare("image_width", defaults.image_width, "px", integer_range=_int_range(8, 1280))
+        height = self._declare("image_height", defaults.image_height, "px", integer_range=_int_range(6, 960))
+        fov = self._declare("horizontal_fov", defaults.horizontal_fov, "rad",
+                            floating_point_range=_float_range(0.1, 3.0))
+        obstacles = self._declare("num_obstacles", arena.num_obstacles, "boxes in the arena",
+                                  integer_range=_int_range(0, 200))
+        physics_hz = self._declare("physics_hz", defaults.physics_hz, "physics steps per sim s",
+                                   integer_range=_int_range(30, 2000))
+        dynamic = self._declare("dynamic_obstacles", defaults.dynamic_obstacles, "boxes can be pushed")
+        distinct = self._declare("distinct_wall_colours", defaults.distinct_wall_colours,
+                                 "one colour per wall (a heading cue); false = all grey")
+        sim_config = SimConfig(control_period=float(control_period), physics_hz=int(physics_hz),
+                               image_width=int(width), image_height=int(height), horizontal_fov=float(fov),
+                               dynamic_obstacles=bool(dynamic), distinct_wall_colours=bool(distinct),
+                               arena=replace(arena, num_obstacles=int(obstacles)))
+        node_config = SimNodeConfig(mode=str(mode), real_time_factor=float(rtf), camera_hz=float(camera_hz))
+        return sim_config, node_config
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name in ("seed", "arena_index") and parameter.type_ != Parameter.Type.INTEGER:
+                return SetParametersResult(successful=False, reason=f"{parameter.name} must be an integer")
+        return SetParametersResult(successful=True)
+
+    # --- interfaces ------------------------------------------------------------------------
+    def _create_interfaces(self) -> None:
+        self._image_pub = self.create_publisher(Image, names.TOPIC_IMAGE, qos.SENSOR_QOS)
+        self._info_pub = self.create_publisher(CameraInfo, names.TOPIC_CAMERA_INFO, qos.SENSOR_QOS)
+        self._odom_pub = self.create_publisher(Odometry, names.TOPIC_ODOM, qos.SENSOR_QOS)
+        self._victim_pub = self.create_publisher(PoseStamped, names.TOPIC_VICTIM_POSE, qos.SENSOR_QOS)
+        self._markers_pub = self.create_publisher(MarkerArray, names.TOPIC_ARENA_MARKERS, qos.LATCHED_QOS)
+        self._clock_pub = self.create_publisher(Clock, names.TOPIC_CLOCK, qos.CLOCK_QOS)
+        self._status_pub = self.create_publisher(DiagnosticArray, "sim/status", qos.AGENT_STATE_QOS)
+        self.create_subscription(Twist, names.TOPIC_CMD_VEL, self._on_cmd_vel, qos.COMMAND_QOS)
+        self.create_subscription(Float64MultiArray, names.TOPIC_WHEEL_VELOCITIES, self._on_wheel_velocities,
+                                 qos.COMMAND_QOS)
+        self.create_service(Trigger, names.SERVICE_RESET, self._on_reset)
+
+    # --- commands --------------------------------------------------------------------------
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        self._accept_command(msg, twist_to_wheel_speeds, "cmd_vel")
+
+    def _on_wheel_velocities(self, msg: Float64MultiArray) -> None:
+        self._accept_command(msg, wheel_array_to_speeds, "wheel_velocities")
+
+    def _accept_command(self, msg: object, convert_command: object, topic: str) -> None:
+        # A node never dies of its input: everything a callback can raise on bad data is caught here.
+        try:
+            speeds, clipped = convert_command(msg, self.sim_config.max_wheel_speed)
+        except MessageError as error:
+            self.counters[f"rejected_{topic}"] += 1
+            self.get_logger().warn(f"dropped {topic} ({self.counters[f'rejected_{topic}']} so far): {error}",
+                                   throttle_duration_sec=1.0)
+            return
+        if clipped:
+            self.counters[f"clipped_{topic}"] += 1
+            self.get_logger().warn(f"clipped {topic} to the wheel limit ({self.counters[f'clipped_{topic}']} "
+                                   f"so far)", throttle_duration_sec=1.0)
+        self._command = speeds
+        self._last_command_ns = self._world.sim_time_ns
+        if self.node_config.mode == LOCKSTEP:
+            self._world.step(speeds)
+            self.counters["steps"] += 1
+            self._publish_observation()
+
+    def _on_realtime_tick(self) -> None:
+        idle_ns = self._world.sim_time_ns - self._last_command_ns
+        if idle_ns > self.node_config.watchdog_timeout * 1e9 and self._command != STOPPED:
+            self._command = STOPPED  # watchdog: a robot that hears nothing stops
+            self.counters["watchdog_stops"] += 1
+            self.get_logger().warn("no command for 1 s of sim time: wheels stopped", throttle_duration_sec=5.0)
+        self._world.advance(self._command, self._substeps_per_frame)
+        self._publish_observation()
+
+    # --- reset -----------------------------------------------------------------------------
+    def _reset_world(self) -> tuple[int, int]:
+        seed = int(self.get_parameter("seed").value)
+        requested = int(self.get_parameter("arena_index").value)
+        index = requested if requested >= 0 else self._next_arena_index
+        layout = generate_arena(self.sim_config.arena, seed, index)
+        self._world.reset(layout)
+        self._command, self._last_command_ns = STOPPED, self._world.sim_time_ns
+        self._next_arena_index = index + 1
+        self.counters["resets"] += 1
+        stamp = self._stamp()
+        self._markers_pub.publish(convert.arena_markers(layout, self.sim_config.arena,
+                                                        wall_colours(self.sim_config), stamp))
+        self._publish_observation()
+        return seed, index
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        try:
+            seed, index = self._reset_world()
+        except (RuntimeError, ValueError) as error:  # an impossible arena must not kill the node
+            response.success, response.message = False, f"reset failed: {error}"
+            self.get_logger().error(response.message)
+            return response
+        response.success = True
+        response.message = f"seed={seed} arena_index={index} stamp_ns={self._world.sim_time_ns}"
+        return response
+
+    # --- publishing ------------------------------------------------------------------------
+    def _stamp(self):  # noqa: ANN202 - builtin_interfaces/Time
+        nanoseconds = self._world.sim_time_ns
+        stamp = Clock().clock
+        stamp.sec, stamp.nanosec = nanoseconds // 1_000_000_000, nanoseconds % 1_000_000_000
+        return stamp
+
+    def _publish_observation(self) -> None:
+        stamp = self._stamp()
+        state = self._world.robot_state()
+        if not all(math.isfinite(v) for v in (state.x, state.y, state.yaw)):
+            self.counters["non_finite_state"] += 1  # should never happen; never publish it
+            self.get_logger().error("robot state is not finite; observation not published",
+                                    throttle_duration_sec=1.0)
+            return
+        clock = Clock()
+        clock.clock = stamp
+        self._clock_pub.publish(clock)
+        self._odom_pub.publish(convert.odometry(state, stamp))
+        self._victim_pub.publish(convert.victim_pose(self._world.victim_xy(), stamp))
+        self._info_pub.publish(convert.camera_info(self._intrinsics, stamp))
+        self._image_pub.publish(array_to_image(self._world.render(), stamp, names.FRAME_CAMERA_OPTICAL))
+
+    def _publish_status(self) -> None:
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="sar_sim", message=self.node_config.mode)
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
+        status.values.append(KeyValue(key="sim_time_ns", value=str(self._world.sim_time_ns)))
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self._stamp()
+        self._status_pub.publish(msg)
+
+    def destroy_node(self) -> None:
+        self._world.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        # Ctrl-C shuts the context down under a running callback (a realtime tick publishing gets
+        # "publisher's context is invalid"): that is a normal exit, not a crash.
+        if node is None or rclpy.ok():
+            raise
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

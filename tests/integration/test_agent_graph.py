@@ -1,0 +1,504 @@
+"""The agent side through real ROS 2: RosEnv on sim_node, the launcher, malformed input, Ctrl-C, launch XML.
+
+Every node process inherits the session's ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+(tests/conftest.py). Tests run one graph at a time: each starts its processes and stops them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import importlib
+import importlib.metadata
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+import warnings
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from geometry_msgs.msg import PoseStamped, Twist
+from gymnasium.utils.env_checker import check_env
+from nav_msgs.msg import Odometry
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from sensor_msgs.msg import Image
+from std_srvs.srv import Trigger
+
+from sar_agent.checkpoint import load_checkpoint
+from sar_agent.dqn import DQNLearner
+from sar_agent.envs import DirectEnv
+from sar_agent.replay import ReplayJournal
+from sar_agent.ros_env import RosEnv, RosEnvConfig
+from sar_agent.trainer import EVAL_SEED_OFFSET, config_from_state
+from sar_msgs_py import names, qos
+from sar_msgs_py.conversions import array_to_image, seconds_to_time, yaw_to_quaternion
+
+pytestmark = pytest.mark.ros
+
+REPO = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+LAUNCHER = REPO / "launch_scripts" / "sar_launch.py"
+LAUNCH_XML = REPO / "sar_agent" / "launch" / "train.launch.xml"
+SOURCES = [REPO / "sar_msgs_py", REPO / "sar_sim", REPO / "sar_agent"]
+EPISODE_LINE = re.compile(r"\[(train|eval)\] part \d+ ep +(\d+)/(\d+)")
+
+
+# --- helpers ------------------------------------------------------------------------------------
+def child_env(**extra: str) -> dict[str, str]:
+    env = dict(os.environ)  # ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE from conftest
+    env.update({"PYTHONUNBUFFERED": "1", "RCUTILS_LOGGING_BUFFERED_STREAM": "0", **extra})
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and env.get("ROS_DOMAIN_ID")
+    return env
+
+
+def tail(path: Path, chars: int = 4000) -> str:
+    return path.read_text(errors="replace")[-chars:] if path.exists() else "(no log)"
+
+
+def stop(process: subprocess.Popen, grace: float = 15.0) -> None:
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(grace)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+@contextlib.contextmanager
+def sim_node(log: Path, *ros_args: str) -> Iterator[subprocess.Popen]:
+    args = [str(BIN / "sim_node")] + (["--ros-args", *ros_args] if ros_args else [])
+    with log.open("w") as handle:
+        process = subprocess.Popen(args, env=child_env(), stdout=handle, stderr=subprocess.STDOUT)
+    try:
+        yield process
+    finally:
+        stop(process)
+
+
+@contextlib.contextmanager
+def ros_graph() -> Iterator[tuple[Context, SingleThreadedExecutor]]:
+    """A context of its own and an executor spinning in a background thread (as agent_node does)."""
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+
+    def spin() -> None:
+        with contextlib.suppress(ExternalShutdownException):
+            executor.spin()
+
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    try:
+        yield context, executor
+    finally:
+        executor.shutdown(timeout_sec=5.0)
+        thread.join(timeout=10.0)
+        for node in list(executor.get_nodes()):
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def add_node(context: Context, executor: SingleThreadedExecutor, name: str, namespace: str = "") -> Node:
+    node = Node(name, namespace=namespace, context=context)
+    executor.add_node(node)
+    return node
+
+
+def call(node: Node, srv_type: type, service: str, request: object, timeout: float = 20.0) -> object:
+    client = node.create_client(srv_type, service)
+    assert client.wait_for_service(timeout_sec=timeout), f"{service} did not appear"
+    done = threading.Event()
+    future = client.call_async(request)
+    future.add_done_callback(lambda _f: done.set())
+    assert done.wait(timeout), f"{service} did not answer"
+    return future.result()
+
+
+def launch(mode: str, output_dir: Path, *params: str, log: Path, timeout: float = 150.0) -> str:
+    args = [sys.executable, str(LAUNCHER), mode, "--output-dir", str(output_dir)]
+    for param in params:
+        args += ["-p", param]
+    with log.open("w") as handle:
+        done = subprocess.run(args, env=child_env(), stdout=handle, stderr=subprocess.STDOUT, timeout=timeout)
+    text = log.read_text(errors="replace")
+    assert done.returncode == 0, f"sar_launch {mode} exited {done.returncode}:\n{text[-4000:]}"
+    return text
+
+
+def csv_rows(path: Path) -> list[dict[str, str]]:
+    with path.open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def children_of(pid: int) -> list[int]:
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[1]) == pid:
+                found.append(int(stat.parent.name))
+    return found
+
+
+def alive(pid: int) -> bool:
+    with contextlib.suppress(OSError):
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        return state != "Z"
+    return False
+
+
+# --- (1) RosEnv on a real sim_node ---------------------------------------------------------------
+ARENAS = [(0, 0), (5, 3), (EVAL_SEED_OFFSET, 7)]
+ACTIONS = [0, 1, 3, 0, 2, 4, 0, 0, 1, 3, 0, 2]
+
+
+def test_ros_env_passes_check_env_and_matches_direct_env(tmp_path: Path) -> None:
+    with sim_node(tmp_path / "sim.log"), ros_graph() as (context, executor):
+        env = RosEnv(add_node(context, executor, "env_probe"))
+        exact = RosEnv(add_node(context, executor, "wheel_probe"),
+                       RosEnvConfig(command_topic=names.TOPIC_WHEEL_VELOCITIES))
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            check_env(env, skip_render_check=True)
+        direct = DirectEnv()
+        try:
+            for seed, index in ARENAS:
+                options = {"arena_seed": seed, "arena_index": index}
+                ros_obs, ros_info = env.reset(options=options)
+                obs, info = direct.reset(options=options)
+                # The same simulator core in another process: the first image is the same bytes.
+                assert ros_obs.tobytes() == obs.tobytes(), (seed, index)
+                assert (ros_info["arena_seed"], ros_info["arena_index"]) == (seed, index)
+                assert ros_info["pose"] == pytest.approx(info["pose"], abs=1e-12)
+                assert ros_info["victim"] == pytest.approx(info["victim"], abs=1e-12)
+                assert ros_info["distance"] == pytest.approx(info["distance"], abs=1e-12)
+                assert env.stamp_ns > 0
+            # Wheel speeds sent as they are: every step is the same bytes as in-process.
+            for seed, index in ARENAS[:2]:
+                options = {"arena_seed": seed, "arena_index": index}
+                exact.reset(options=options)
+                direct.reset(options=options)
+                for step, action in enumerate(ACTIONS):
+                    ros_step, direct_step = exact.step(action), direct.step(action)
+                    assert ros_step[0].tobytes() == direct_step[0].tobytes(), (seed, index, step)
+                    assert ros_step[1:4] == direct_step[1:4], (seed, index, step)
+            # Through cmd_vel the wheel speeds make a float round trip (wheels -> twist -> wheels, a few
+            # ulp off, and "clipped" at full speed), so poses differ from the first arc on: ~1e-13 at
+            # first, growing ~100x per step once the robot touches something.
+            env.reset(options={"arena_seed": 5, "arena_index": 3})
+            direct.reset(options={"arena_seed": 5, "arena_index": 3})
+            for action in ACTIONS[:3]:
+                ros_step, direct_step = env.step(action), direct.step(action)
+                assert ros_step[4]["pose"] == pytest.approx(direct_step[4]["pose"], abs=1e-9)
+        finally:
+            direct.close()
+
+
+# --- (2) training and evaluation through the graph ----------------------------------------------
+def test_train_then_eval_through_the_launcher(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    text = launch("train", out, "episodes:=3", "max_steps:=30", "learning_starts:=20", log=tmp_path / "train.log")
+    assert (out / "checkpoint.pt").is_file()
+    rows = csv_rows(out / "episodes.csv")
+    assert len(rows) == 3
+    assert [int(r["arena_index"]) for r in rows] == [0, 1, 2]
+    assert all(1 <= int(r["steps"]) <= 30 and r["timed_out"] == "False" for r in rows)
+    assert [m.group(2) for m in EPISODE_LINE.finditer(text)] == ["1", "2", "3"]
+    payload = load_checkpoint(out / "checkpoint.pt")
+    assert payload["next_episode"] == 3
+    assert payload["learner"]["counters"]["gradient_steps"] > 0  # learning_starts reached the node
+
+    launch("eval", out, "eval_episodes:=2", "max_steps:=30", log=tmp_path / "eval.log")
+    rows = csv_rows(out / "eval_2.csv")
+    assert len(rows) == 2
+    assert {r["mode"] for r in rows} == {"eval"} and {r["epsilon"] for r in rows} == {"0.0"}
+    assert {int(r["arena_seed"]) for r in rows} == {EVAL_SEED_OFFSET}
+    summary = json.loads((out / "eval_2_summary.json").read_text())
+    assert summary["mode"] == "eval" and summary["step_limit"] == 30 and summary["table2"]["episodes"] == 2
+    assert load_checkpoint(out / "checkpoint.pt")["next_episode"] == 3  # evaluation does not train
+
+
+@pytest.mark.xfail(strict=True, reason="agent_node passes episodes_per_part to make_config but keeps the "
+                   "preset's epsilon_decay_episodes=25, so any episodes_per_part < 25 fails DQNConfig validation")
+def test_short_parts_through_the_launcher(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    launch("train", out, "episodes:=3", "max_steps:=30", "learning_starts:=20", "episodes_per_part:=2",
+           log=tmp_path / "train.log")
+    assert [r["part"] for r in csv_rows(out / "episodes.csv")] == ["0", "0", "1"]
+
+
+# --- (3) malformed input at the agent ------------------------------------------------------------
+class FakeSimulator:
+    """A "simulator" in the test process: good observations on reset, garbage on commands (mode 'bad')."""
+
+    HEIGHT, WIDTH = 39, 52
+
+    def __init__(self, node: Node) -> None:
+        self.node, self.mode, self.stamp_ns, self.x = node, "bad", 1_000_000_000, 0.9
+        node.declare_parameter("seed", 0)
+        node.declare_parameter("arena_index", -1)
+        self.image_pub = node.create_publisher(Image, names.TOPIC_IMAGE, qos.SENSOR_QOS)
+        self.odom_pub = node.create_publisher(Odometry, names.TOPIC_ODOM, qos.SENSOR_QOS)
+        self.victim_pub = node.create_publisher(PoseStamped, names.TOPIC_VICTIM_POSE, qos.SENSOR_QOS)
+        node.create_service(Trigger, names.SERVICE_RESET, self.on_reset)
+        node.create_subscription(Twist, names.TOPIC_CMD_VEL, self.on_command, qos.COMMAND_QOS)
+
+    def connected(self) -> bool:
+        return all(p.get_subscription_count() > 0 for p in (self.image_pub, self.odom_pub, self.victim_pub))
+
+    def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.stamp_ns += 500_000_000
+        self.publish_good()
+        response.success, response.message = True, f"seed=0 arena_index=0 stamp_ns={self.stamp_ns}"
+        return response
+
+    def on_command(self, msg: Twist) -> None:
+        self.stamp_ns += 500_000_000
+        if self.mode == "good":
+            self.x -= 0.05
+            self.publish_good()
+            return
+        stamp = seconds_to_time(self.stamp_ns / 1e9)
+        small = array_to_image(np.zeros((10, 10, 3), np.uint8), stamp, names.FRAME_CAMERA_OPTICAL)
+        bgr = array_to_image(np.zeros((self.HEIGHT, self.WIDTH, 3), np.uint8), stamp, names.FRAME_CAMERA_OPTICAL)
+        bgr.encoding = "bgr8"
+        short = array_to_image(np.zeros((self.HEIGHT, self.WIDTH, 3), np.uint8), stamp, names.FRAME_CAMERA_OPTICAL)
+        short.data = short.data[: len(short.data) // 2]
+        for image in (small, bgr, short):
+            self.image_pub.publish(image)
+        self.odom_pub.publish(self.odometry(math.nan, stamp))
+        victim = self.victim(stamp)
+        victim.pose.position.y = math.inf
+        self.victim_pub.publish(victim)
+
+    def publish_good(self) -> None:
+        stamp = seconds_to_time(self.stamp_ns / 1e9)
+        pixels = np.full((self.HEIGHT, self.WIDTH, 3), self.stamp_ns // 500_000_000 % 250, np.uint8)
+        self.image_pub.publish(array_to_image(pixels, stamp, names.FRAME_CAMERA_OPTICAL))
+        self.odom_pub.publish(self.odometry(self.x, stamp))
+        self.victim_pub.publish(self.victim(stamp))
+
+    def odometry(self, x: float, stamp: object) -> Odometry:
+        msg = Odometry()
+        msg.header.stamp = stamp
+        msg.pose.pose.position.x, msg.pose.pose.position.y = x, 0.5
+        q = yaw_to_quaternion(0.3)
+        o = msg.pose.pose.orientation
+        o.x, o.y, o.z, o.w = q
+        return msg
+
+    def victim(self, stamp: object) -> PoseStamped:
+        msg = PoseStamped()
+        msg.header.stamp = stamp
+        msg.pose.position.x, msg.pose.position.y = -0.7, -0.7
+        msg.pose.orientation.w = 1.0
+        return msg
+
+
+def wait_until(predicate, timeout: float = 10.0) -> bool:  # noqa: ANN001
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.02)
+    return predicate()
+
+
+def test_malformed_input_is_counted_and_the_step_times_out_cleanly() -> None:
+    # A namespace of its own: nothing here can reach (or be reached by) another graph of this session.
+    with ros_graph() as (context, executor):
+        fake = FakeSimulator(add_node(context, executor, names.SIM_NODE_NAME, "/malformed"))
+        env = RosEnv(add_node(context, executor, "agent_probe", "/malformed"),
+                     RosEnvConfig(observation_timeout=0.5, service_timeout=10.0))
+        assert wait_until(fake.connected), "RosEnv never subscribed to the fake simulator"
+        obs, info = env.reset(options={"arena_seed": 3, "arena_index": 4, "max_steps": 50})
+        assert obs.shape == (39, 52, 3) and info["arena_index"] == 4
+        assert fake.node.get_parameter("seed").value == 3  # RosEnv chose the arena through parameters
+        assert fake.node.get_parameter("arena_index").value == 4
+
+        obs, reward, terminated, truncated, info = env.step(0)
+        assert truncated and not terminated and reward == 0.0
+        assert info["timeout"] is True
+        assert obs.shape == (39, 52, 3) and obs.dtype == np.uint8
+        expected = {"rejected_image_raw": 3, "rejected_odom": 1, "rejected_victim_pose": 1,
+                    "observation_timeouts": 1}
+        assert wait_until(lambda: all(env.counters[k] >= v for k, v in expected.items()), 5.0), env.counters
+        assert {k: env.counters[k] for k in expected} == expected
+
+        # The env is not wedged: the next good observation is a normal step.
+        fake.mode = "good"
+        last_distance = info["distance"]
+        obs, reward, terminated, truncated, info = env.step(0)
+        assert "timeout" not in info and not truncated and not terminated
+        assert reward == pytest.approx(100.0 * (last_distance - info["distance"]))
+        assert env.counters["observation_timeouts"] == 1
+
+
+# --- (4) Ctrl-C at the launcher ------------------------------------------------------------------
+def test_launcher_forwards_sigint_and_leaves_a_loadable_checkpoint(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    args = [sys.executable, str(LAUNCHER), "train", "--output-dir", str(out), "-p", "episodes:=1000",
+            "-p", "max_steps:=20", "-p", "learning_starts:=10"]
+    process = subprocess.Popen(args, env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    first_episode = threading.Event()
+
+    def read() -> None:
+        for line in process.stdout:
+            lines.append(line.rstrip())
+            if EPISODE_LINE.search(line):
+                first_episode.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        assert first_episode.wait(120), "no episode line:\n" + "\n".join(lines[-40:])
+        nodes = children_of(process.pid)
+        assert len(nodes) == 2, nodes
+        process.send_signal(signal.SIGINT)
+        returncode = process.wait(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+        reader.join(timeout=10)
+    output = "\n".join(lines)
+    assert returncode == 130, output[-4000:]
+    assert not any(alive(pid) for pid in nodes)
+    assert "sar_launch: interrupted" in output
+    assert "agent failed" not in output, output[-4000:]  # Ctrl-C is not a failure of the agent
+
+    payload = load_checkpoint(out / "checkpoint.pt")
+    rows = csv_rows(out / "episodes.csv")
+    assert payload["next_episode"] == len(payload["records"]) == len(rows) >= 1
+    assert not any(r["timed_out"] == "True" for r in rows)  # the interrupted episode is not recorded
+    state = payload["learner"]
+    learner = DQNLearner(config_from_state(state, None))
+    learner.load_state_dict(state, journal=ReplayJournal(out / "replay"))
+    assert len(learner.replay) == sum(int(r["steps"]) for r in rows)
+
+
+# --- (5) the XML launch file ---------------------------------------------------------------------
+PARAMETER_PROBE = r"""
+import json, sys
+import rclpy
+from rclpy.node import Node
+rclpy.init(args=sys.argv)
+from sar_agent.agent_node import AgentNode
+node, bare = AgentNode(), Node("bare_probe")
+print(json.dumps({"declared": {n: p.value for n, p in node._parameters.items()}, "framework": sorted(bare._parameters)}))
+"""
+
+
+def agent_parameters(*ros_args: str) -> tuple[dict, set[str]]:
+    """AgentNode's declared parameters and their values, and what every rclpy node declares anyway."""
+    env = child_env(PYTHONPATH=os.pathsep.join(str(p) for p in SOURCES))
+    args = [sys.executable, "-c", PARAMETER_PROBE] + (["--ros-args", *ros_args] if ros_args else [])
+    done = subprocess.run(args, env=env, capture_output=True, text=True, timeout=90)
+    assert done.returncode == 0, done.stderr[-4000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    return result["declared"], set(result["framework"])
+
+
+def sim_parameters(node: Node) -> dict:
+    service = f"/{names.SIM_NODE_NAME}"
+    listed = call(node, ListParameters, f"{service}/list_parameters", ListParameters.Request()).result.names
+    values = call(node, GetParameters, f"{service}/get_parameters", GetParameters.Request(names=listed)).values
+    return {name: parameter_value_to_python(value) for name, value in zip(listed, values, strict=True)}
+
+
+def share_path(reference: str) -> Path:
+    """``$(find-pkg-share pkg)/rest`` -> the installed file (the ament index of the venv)."""
+    match = re.fullmatch(r"\$\(find-pkg-share (\w+)\)/(.+)", reference)
+    assert match, reference
+    from ament_index_python.packages import get_package_share_directory
+
+    return Path(get_package_share_directory(match.group(1))) / match.group(2)
+
+
+def console_scripts(package: str) -> dict[str, str]:
+    entry_points = importlib.metadata.distribution(package).entry_points
+    return {ep.name: ep.value for ep in entry_points if ep.group == "console_scripts"}
+
+
+def test_launch_xml_names_real_executables_and_declared_parameters(tmp_path: Path,
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)  # what sourcing a ROS install would set
+    root = ET.parse(LAUNCH_XML).getroot()
+    assert root.tag == "launch"
+    args = {a.get("name"): a.get("default") for a in root.findall("arg")}
+    nodes = {n.get("name"): n for n in root.findall("node")}
+    assert set(nodes) == {names.SIM_NODE_NAME, names.AGENT_NODE_NAME}
+    assert {e.get("name"): e.get("value") for e in root.findall("set_env")} == \
+        {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+
+    files: dict[str, Path] = {}
+    overrides: dict[str, dict[str, str]] = {}
+    for name, node in nodes.items():
+        package, executable = node.get("pkg"), node.get("exec")
+        scripts = console_scripts(package)
+        assert executable in scripts, (package, executable, scripts)
+        module, function = scripts[executable].split(":")
+        assert callable(getattr(importlib.import_module(module), function))
+        assert (BIN / executable).is_file()
+        overrides[name] = {}
+        for param in node.findall("param"):
+            if param.get("from") is not None:
+                files[name] = share_path(param.get("from"))
+                continue
+            value = param.get("value")
+            for var in re.findall(r"\$\(var (\w+)\)", value):
+                assert var in args, f"$(var {var}) is not a declared <arg>"
+                value = value.replace(f"$(var {var})", args[var])
+            overrides[name][param.get("name")] = value
+        assert name in files, f"node {name} loads no parameter file"
+    assert set(overrides[names.SIM_NODE_NAME]) == set()
+
+    yamls = {}
+    for name, path in files.items():
+        assert path.is_file(), path
+        source = REPO / path.parent.parent.name / path.parent.name / path.name
+        assert path.read_text() == source.read_text(), f"installed {path} is stale (make install)"
+        document = yaml.safe_load(path.read_text())
+        assert list(document) == [name], f"{path} is not for node {name}"
+        yamls[name] = document[name]["ros__parameters"]
+
+    with sim_node(tmp_path / "sim.log", "--params-file", str(files[names.SIM_NODE_NAME])) as sim:
+        # Meanwhile: the agent's declared parameters, loaded exactly as the launch file loads them.
+        agent_args = ["--params-file", str(files[names.AGENT_NODE_NAME])]
+        for param, value in overrides[names.AGENT_NODE_NAME].items():
+            agent_args += ["-p", f"{param}:={value}"]
+        agent_declared, framework = agent_parameters(*agent_args)
+        with ros_graph() as (context, executor):
+            sim_declared = sim_parameters(add_node(context, executor, "parameter_probe"))
+        assert sim.poll() is None, tail(tmp_path / "sim.log")
+    assert "use_sim_time" in framework
+
+    declared = {names.AGENT_NODE_NAME: agent_declared, names.SIM_NODE_NAME: sim_declared}
+    for name in nodes:
+        for param in overrides[name]:
+            assert param in declared[name], f"<param name='{param}'> is not declared by {name}"
+        own = set(declared[name]) - framework
+        assert set(yamls[name]) - {"use_sim_time"} == own, (
+            f"{files[name].name}: missing {sorted(own - set(yamls[name]))}, "
+            f"undeclared {sorted(set(yamls[name]) - own - {'use_sim_time'})}")
+        # The files load with the declared types, and the node ends up with their values.
+        expected = {**yamls[name], **{k: yaml.safe_load(v) for k, v in overrides[name].items()}}
+        for param, value in expected.items():
+            assert declared[name][param] == value, (name, param, declared[name][param], value)

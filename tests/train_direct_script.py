@@ -1,0 +1,53 @@
+"""Train on DirectEnv with a tiny config, resumably (used by tests/unit/test_resume.py).
+
+    python tests/train_direct_script.py OUTPUT_DIR EPISODES
+
+Prints and flushes one line per step ("step EPISODE STEP") and per finished episode ("episode EPISODE
+done", after its checkpoint is written), so a test can kill it at a known point.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from sar_agent.dqn import DQNConfig, make_config
+from sar_agent.envs import DirectEnv
+from sar_agent.trainer import EpisodeRecord, NoHooks, RunConfig, Runner, StepRecord
+
+EPISODES_PER_PART = 4
+MAX_STEPS = 25
+
+
+def tiny_config() -> DQNConfig:
+    # buffer_size below the run's 200 steps: the ring wraps and journal segments retire.
+    return make_config("paper", learning_starts=20, buffer_size=120, batch_size=8, target_update_interval=50,
+                       episodes_per_part=EPISODES_PER_PART, epsilon_decay_episodes=2, torch_threads=1)
+
+
+def run_config(output_dir: Path, episodes: int) -> RunConfig:
+    return RunConfig(episodes=episodes, episodes_per_part=EPISODES_PER_PART, max_steps=MAX_STEPS,
+                     output_dir=output_dir)
+
+
+class Progress(NoHooks):
+    def on_step(self, record: StepRecord) -> None:
+        print(f"step {record.episode} {record.step}", flush=True)
+
+    def on_episode_end(self, record: EpisodeRecord) -> None:
+        print(f"episode {record.episode} done", flush=True)
+
+
+def main() -> int:
+    output_dir, episodes = Path(sys.argv[1]), int(sys.argv[2])
+    env = DirectEnv()
+    try:
+        Runner(env, run_config(output_dir, episodes), tiny_config(), hooks=Progress(),
+               log=lambda line: print(line, flush=True)).execute()
+    finally:
+        env.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,406 @@
+"""DQN config, schedule, n-step returns, learning, determinism and exact resume."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import torch
+
+from sar_agent.checkpoint import load_checkpoint, save_checkpoint
+from sar_agent.dqn import (
+    PRESETS,
+    DQNConfig,
+    DQNLearner,
+    QNetwork,
+    describe_network,
+    epsilon_at,
+    make_config,
+    td_targets,
+)
+from sar_agent.replay import ReplayBatch, ReplayJournal
+
+torch.set_num_threads(1)
+
+SMALL_SHAPE = (18, 24, 3)  # smallest convenient size for QNetwork's valid convolutions
+
+
+def small_config(preset: str, **overrides: Any) -> DQNConfig:
+    settings: dict[str, Any] = dict(
+        image_shape=SMALL_SHAPE,
+        buffer_size=40,
+        batch_size=8,
+        learning_starts=16,
+        target_update_interval=10,
+        train_frequency=1,  # the tests count one update per env step
+        episodes_per_part=4,
+        epsilon_decay_episodes=2,
+    )
+    settings.update(overrides)
+    return make_config(preset, **settings)
+
+
+def image(value: int, shape: tuple[int, int, int] = SMALL_SHAPE) -> np.ndarray:
+    return np.full(shape, value, dtype=np.uint8)
+
+
+def random_image(seed: Any, shape: tuple[int, int, int] = SMALL_SHAPE) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 256, size=shape, dtype=np.uint8)
+
+
+def stored_transitions(learner: DQNLearner) -> list[tuple[int, int, float, int, float]]:
+    """(obs id, action, return, next_obs id, discount) for each stored transition, oldest first."""
+    replay = learner.replay
+    return [
+        (
+            int(replay.observations[i, 0, 0, 0]),
+            int(replay.actions[i]),
+            float(replay.rewards[i]),
+            int(replay.next_observations[i, 0, 0, 0]),
+            float(replay.discounts[i]),
+        )
+        for i in range(len(replay))
+    ]
+
+
+# ------------------------------------------------------------------ config
+def test_presets_match_their_definitions() -> None:
+    paper, strong = make_config("paper"), make_config("strong")
+    assert (paper.double_q, paper.dueling, paper.n_step, paper.loss, paper.max_grad_norm) == (
+        False, False, 1, "mse", None,
+    )
+    assert paper.learning_rate == 2.5e-4 and paper.reward_scale == 1.0
+    assert (strong.double_q, strong.dueling, strong.n_step, strong.loss, strong.max_grad_norm) == (
+        True, True, 3, "huber", 10.0,
+    )
+    assert strong.reward_scale == 0.1
+    protocol = ("gamma", "batch_size", "buffer_size", "learning_starts", "target_update_interval",
+                "epsilon_start", "epsilon_end", "episodes_per_part", "epsilon_decay_episodes", "image_shape")
+    assert all(getattr(paper, name) == getattr(strong, name) for name in protocol)
+    assert (paper.image_shape, paper.num_actions, paper.gamma) == ((39, 52, 3), 5, 0.99)
+
+
+def test_make_config_overrides_and_rejects_unknowns() -> None:
+    assert make_config("strong", seed=7).seed == 7
+    assert make_config("paper", image_shape=[20, 30, 3]).image_shape == (20, 30, 3)
+    with pytest.raises(ValueError, match="paper, strong"):
+        make_config("rainbow")
+    with pytest.raises(ValueError, match="lr"):
+        make_config("paper", lr=1e-3)
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        (dict(gamma=1.5), "gamma"),
+        (dict(loss="l1"), "loss"),
+        (dict(n_step=0), "n_step"),
+        (dict(image_shape=(12, 16, 3)), "image_shape"),
+        (dict(batch_size=64, buffer_size=32), "buffer_size"),
+        (dict(epsilon_decay_episodes=60), "epsilon_decay_episodes"),
+        (dict(max_grad_norm=0.0), "max_grad_norm"),
+        (dict(reward_scale=0.0), "reward_scale"),
+        (dict(seed=-1), "seed"),
+    ],
+)
+def test_config_rejects_nonsense(override: dict[str, Any], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        make_config("paper", **override)
+
+
+def test_describe_has_one_line_per_field() -> None:
+    lines = make_config("strong").describe().splitlines()
+    assert len(lines) == len(dataclasses.fields(DQNConfig))
+    assert "n_step = 3" in lines and "preset = 'strong'" in lines
+
+
+def test_describe_network_reports_parameter_count() -> None:
+    for dueling in (False, True):
+        net = QNetwork((39, 52, 3), 5, dueling)
+        assert f"parameters = {net.parameter_count():,}" in describe_network(net)
+        assert net(torch.zeros(2, 39, 52, 3, dtype=torch.uint8)).shape == (2, 5)
+
+
+def test_dueling_q_is_value_plus_centred_advantage() -> None:
+    torch.manual_seed(0)
+    net = QNetwork(SMALL_SHAPE, 4, dueling=True)
+    images = torch.from_numpy(np.stack([random_image(i) for i in range(3)]))
+    features = net.features(images.permute(0, 3, 1, 2).float() / 255.0)
+    advantages = net.advantage_head(features)
+    expected = net.value_head(features) + advantages - advantages.mean(dim=1, keepdim=True)
+    assert torch.allclose(net(images), expected)
+
+
+# ---------------------------------------------------------------- schedule
+def test_epsilon_schedule_over_eight_parts() -> None:
+    cfg = make_config("paper")
+    for part in range(8):
+        start = part * 50
+        assert epsilon_at(start, cfg) == 1.0
+        assert epsilon_at(start + 25, cfg) == pytest.approx(0.1)
+        assert epsilon_at(start + 49, cfg) == pytest.approx(0.1)
+        # Linear: episode 12 and 13 straddle the midpoint 12.5 where epsilon is 0.55.
+        midpoint = (epsilon_at(start + 12, cfg) + epsilon_at(start + 13, cfg)) / 2
+        assert midpoint == pytest.approx(0.55)
+        assert epsilon_at(start + 1, cfg) == pytest.approx(1.0 - 0.9 / 25)
+    assert epsilon_at(399, cfg) == pytest.approx(0.1)
+    with pytest.raises(ValueError):
+        epsilon_at(-1, cfg)
+
+
+# ------------------------------------------------------------ n-step returns
+def test_n_step_returns_with_termination_truncation_and_discard() -> None:
+    learner = DQNLearner(small_config("paper", n_step=3, gamma=0.5, buffer_size=64))
+    # Image value = step id so stored transitions are identifiable.
+    # Episode A: rewards 1..5, terminated on the 5th step.
+    for t, reward in enumerate([1.0, 2.0, 3.0, 4.0, 5.0]):
+        learner.observe(image(t), 0, reward, image(t + 1), terminated=(t == 4), truncated=False)
+    # Episode B: rewards 1, 1, truncated on the 2nd step (shorter than n).
+    for t, reward in enumerate([1.0, 1.0]):
+        learner.observe(image(10 + t), 1, reward, image(11 + t), terminated=False, truncated=(t == 1))
+    # Episode C: four steps of reward 2, then the observation times out.
+    for t in range(4):
+        learner.observe(image(20 + t), 2, 2.0, image(21 + t), terminated=False, truncated=False)
+    learner.discard_pending()
+    assert stored_transitions(learner) == [
+        (0, 0, 1 + 0.5 * 2 + 0.25 * 3, 3, 0.125),  # full 3-step window
+        (1, 0, 2 + 0.5 * 3 + 0.25 * 4, 4, 0.125),
+        (2, 0, 3 + 0.5 * 4 + 0.25 * 5, 5, 0.0),  # termination: no bootstrap
+        (3, 0, 4 + 0.5 * 5, 5, 0.0),
+        (4, 0, 5.0, 5, 0.0),
+        (10, 1, 1 + 0.5 * 1, 12, 0.25),  # truncation: bootstrap gamma^k from last next_obs
+        (11, 1, 1.0, 12, 0.5),
+        (20, 2, 2 + 1 + 0.5, 23, 0.125),
+        (21, 2, 2 + 1 + 0.5, 24, 0.125),
+        (22, 2, 2 + 1.0, 24, 0.25),  # discard: bootstrap from the last observed next_obs
+        (23, 2, 2.0, 24, 0.5),
+    ]
+    assert (learner.env_steps, learner.episodes_done, learner.episodes_discarded) == (11, 2, 1)
+    assert not learner.pending
+
+
+def test_one_step_with_reward_scale() -> None:
+    learner = DQNLearner(small_config("strong", n_step=1))
+    learner.observe(image(1), 3, 5.0, image(2), terminated=False, truncated=False)
+    learner.observe(image(2), 4, -1.0, image(3), terminated=True, truncated=False)
+    assert stored_transitions(learner) == [
+        (1, 3, pytest.approx(0.5), 2, pytest.approx(0.99)),
+        (2, 4, pytest.approx(-0.1), 3, 0.0),
+    ]
+
+
+# ---------------------------------------------------------------- learning
+def fixed_batch(size: int = 32, num_actions: int = 5) -> ReplayBatch:
+    rng = np.random.default_rng(0)
+    return ReplayBatch(
+        observations=torch.from_numpy(rng.integers(0, 256, (size, *SMALL_SHAPE), dtype=np.uint8)),
+        actions=torch.from_numpy(rng.integers(0, num_actions, size)),
+        rewards=torch.from_numpy(rng.uniform(-1, 1, size).astype(np.float32)),
+        next_observations=torch.from_numpy(rng.integers(0, 256, (size, *SMALL_SHAPE), dtype=np.uint8)),
+        discounts=torch.from_numpy(rng.choice([0.0, 0.99], size).astype(np.float32)),
+    )
+
+
+@pytest.mark.parametrize("preset", sorted(PRESETS))
+def test_loss_falls_on_a_fixed_batch(preset: str) -> None:
+    learner = DQNLearner(small_config(preset, learning_rate=1e-3))
+    batch = fixed_batch()
+    losses = [learner.train_step(batch) for _ in range(100)]
+    assert losses[-1] < 0.2 * losses[0]
+    assert learner.gradient_steps == 100
+
+
+def test_td_targets_double_q_hand_case() -> None:
+    rewards = torch.tensor([1.0, 1.0])
+    discounts = torch.tensor([0.5, 0.0])
+    next_q_online = torch.tensor([[1.0, 5.0, 2.0], [9.0, 0.0, 0.0]])
+    next_q_target = torch.tensor([[10.0, 3.0, 7.0], [4.0, 8.0, 0.0]])
+    # Double: online picks action 1 (5.0); target values it 3.0 -> 1 + 0.5 * 3.
+    double = td_targets(rewards, discounts, next_q_online, next_q_target, double_q=True)
+    # Vanilla: target's own max 10.0 -> 1 + 0.5 * 10. Discount 0 ignores next values.
+    vanilla = td_targets(rewards, discounts, next_q_online, next_q_target, double_q=False)
+    assert double.tolist() == [2.5, 1.0]
+    assert vanilla.tolist() == [6.0, 1.0]
+
+
+@pytest.mark.parametrize("preset", sorted(PRESETS))
+def test_train_step_loss_matches_hand_computed_target(preset: str) -> None:
+    learner = DQNLearner(small_config(preset))
+    batch = fixed_batch(8)
+    with torch.no_grad():
+        learner.sync_target()
+        for p in learner.target.parameters():  # make online and target disagree
+            p.add_(0.05 * torch.randn_like(p))
+        next_online = learner.online(batch.next_observations)
+        next_target = learner.target(batch.next_observations)
+        if learner.cfg.double_q:
+            best = next_online.argmax(dim=1)
+        else:
+            best = next_target.argmax(dim=1)
+        targets = batch.rewards + batch.discounts * next_target[torch.arange(8), best]
+        q_taken = learner.online(batch.observations)[torch.arange(8), batch.actions]
+        loss_fn = torch.nn.functional.smooth_l1_loss if learner.cfg.loss == "huber" else torch.nn.functional.mse_loss
+        expected = loss_fn(q_taken, targets).item()
+    assert learner.train_step(batch) == pytest.approx(expected, rel=1e-6)
+
+
+def feed_random_steps(learner: DQNLearner, count: int, start: int = 0) -> list[float | None]:
+    losses = []
+    for t in range(start, start + count):
+        learner.observe(random_image(t), t % 5, 1.0, random_image(t + 1), terminated=False, truncated=False)
+        losses.append(learner.train_step_if_due())
+    return losses
+
+
+def weights_equal(a: torch.nn.Module, b: torch.nn.Module) -> bool:
+    return all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
+
+
+def test_target_copied_exactly_when_due_and_differs_between_copies() -> None:
+    learner = DQNLearner(small_config("paper", learning_starts=8, target_update_interval=5, n_step=1))
+    for t in range(1, 26):
+        loss = feed_random_steps(learner, 1, start=t)[0]
+        assert (loss is not None) == (t >= 8)
+        if t % 5 == 0:
+            assert weights_equal(learner.online, learner.target), t
+        elif t >= 9:  # trained since the last copy
+            assert not weights_equal(learner.online, learner.target), t
+    assert learner.last_target_sync_env_step == 25
+
+
+def test_target_copy_happens_even_without_training() -> None:
+    learner = DQNLearner(small_config("paper", learning_starts=10_000, target_update_interval=3))
+    with torch.no_grad():
+        next(learner.online.parameters()).add_(1.0)
+    assert feed_random_steps(learner, 2) == [None, None]
+    assert not weights_equal(learner.online, learner.target)
+    feed_random_steps(learner, 1, start=2)
+    assert weights_equal(learner.online, learner.target)
+
+
+def test_train_step_if_due_respects_frequency_and_is_idempotent_per_step() -> None:
+    learner = DQNLearner(small_config("paper", learning_starts=8, train_frequency=4))
+    losses = feed_random_steps(learner, 20)
+    assert [t + 1 for t, loss in enumerate(losses) if loss is not None] == [8, 12, 16, 20]
+    assert learner.train_step_if_due() is None  # second call for env step 20
+
+
+def test_act_greedy_and_uniform() -> None:
+    learner = DQNLearner(small_config("paper"))
+    obs = random_image(3)
+    action, q_values = learner.act(obs, epsilon=0.0)
+    with torch.no_grad():
+        expected_q = learner.online(torch.from_numpy(obs)[None])[0].numpy()
+    assert q_values.dtype == np.float32 and q_values.shape == (5,)
+    np.testing.assert_array_equal(q_values, expected_q)
+    assert action == int(np.argmax(q_values))
+    assert all(learner.act(obs, 0.0)[0] == action for _ in range(20))
+    counts = np.bincount([learner.act(obs, 1.0)[0] for _ in range(2000)], minlength=5)
+    assert counts.min() > 300 and counts.max() < 500  # expected 400 each
+
+
+def test_act_rejects_wrong_observation() -> None:
+    learner = DQNLearner(small_config("paper"))
+    with pytest.raises(ValueError, match="uint8"):
+        learner.act(np.zeros(SMALL_SHAPE, dtype=np.float32), 0.0)
+
+
+# -------------------------------------------------- determinism and resume
+def episode_plan(episode: int) -> tuple[int, str]:
+    """Length and ending of scripted episode ``episode``: all three endings occur."""
+    return 5 + (episode * 7) % 9, ("terminated", "truncated", "discarded")[episode % 3]
+
+
+def run_scripted_episodes(
+    learner: DQNLearner, episodes: range, journal: ReplayJournal | None = None
+) -> list[tuple[int, bytes, float | None]]:
+    """Drive the learner like the trainer does; record (action, q bytes, loss) per step.
+
+    Observations depend only on (episode, step); rewards depend on the chosen action,
+    so any divergence in acting shows up in later losses too.
+    """
+    record = []
+    for episode in episodes:
+        length, ending = episode_plan(episode)
+        epsilon = epsilon_at(episode, learner.cfg)
+        for step in range(length):
+            obs = random_image((episode, step))
+            action, q_values = learner.act(obs, epsilon)
+            last = step == length - 1
+            if last and ending == "discarded":
+                learner.discard_pending()
+                break
+            reward = 1.0 if action == step % 5 else -0.1
+            learner.observe(
+                obs, action, reward, random_image((episode, step + 1)),
+                terminated=last and ending == "terminated", truncated=last and ending == "truncated",
+            )
+            record.append((action, q_values.tobytes(), learner.train_step_if_due()))
+        if journal is not None:
+            journal.flush(learner.replay, segment_id=episode)
+    return record
+
+
+def test_same_seed_gives_identical_actions_losses_and_weights() -> None:
+    first, second = DQNLearner(small_config("strong")), DQNLearner(small_config("strong"))
+    record_first = run_scripted_episodes(first, range(6))
+    record_second = run_scripted_episodes(second, range(6))
+    assert record_first == record_second
+    assert sum(loss is not None for _, _, loss in record_first) > 10
+    assert weights_equal(first.online, second.online) and weights_equal(first.target, second.target)
+    other_seed = run_scripted_episodes(DQNLearner(small_config("strong", seed=1)), range(6))
+    assert other_seed != record_first
+
+
+@pytest.mark.parametrize("preset, use_journal", [("strong", True), ("paper", False)])
+def test_resume_from_checkpoint_is_bit_identical(tmp_path: Path, preset: str, use_journal: bool) -> None:
+    cfg = small_config(preset)
+    total_episodes, stop_after = range(12), 6
+    uninterrupted = DQNLearner(cfg)
+    reference = run_scripted_episodes(uninterrupted, total_episodes)
+
+    journal = ReplayJournal(tmp_path / "replay") if use_journal else None
+    interrupted = DQNLearner(cfg)
+    before = run_scripted_episodes(interrupted, range(stop_after), journal)
+    assert interrupted.replay.full  # the ring has wrapped: restore must honour slots
+    save_checkpoint(tmp_path / "checkpoint.pt", interrupted.state_dict(include_replay_storage=not use_journal))
+    del interrupted
+
+    torch.manual_seed(12345)  # a fresh process would start from other RNG states
+    resumed = DQNLearner(cfg)
+    saved = load_checkpoint(tmp_path / "checkpoint.pt")
+    resumed.load_state_dict(saved, journal=ReplayJournal(tmp_path / "replay") if use_journal else None)
+    # Nothing in training draws from torch's RNG today, so check its restore directly.
+    assert torch.equal(torch.get_rng_state(), saved["torch_rng"])
+    after = run_scripted_episodes(resumed, range(stop_after, total_episodes[-1] + 1), journal)
+
+    assert before + after == reference
+    assert weights_equal(resumed.online, uninterrupted.online)
+    assert weights_equal(resumed.target, uninterrupted.target)
+    assert resumed.gradient_steps == uninterrupted.gradient_steps
+    assert resumed.env_steps == uninterrupted.env_steps
+
+
+def test_resume_restores_pending_n_step_items(tmp_path: Path) -> None:
+    """A mid-episode state (pending n-step steps) also round-trips exactly."""
+    cfg = small_config("strong")
+    learner = DQNLearner(cfg)
+    feed_random_steps(learner, 2)
+    assert len(learner.pending) == 2
+    save_checkpoint(tmp_path / "checkpoint.pt", learner.state_dict())
+    resumed = DQNLearner(cfg)
+    resumed.load_state_dict(load_checkpoint(tmp_path / "checkpoint.pt"))
+    assert feed_random_steps(resumed, 30, start=2) == feed_random_steps(learner, 30, start=2)
+    assert stored_transitions(resumed) == stored_transitions(learner)
+
+
+def test_load_refuses_config_mismatch_and_missing_journal(tmp_path: Path) -> None:
+    learner = DQNLearner(small_config("paper"))
+    with pytest.raises(ValueError, match="seed: checkpoint=0 current=1"):
+        DQNLearner(small_config("paper", seed=1)).load_state_dict(learner.state_dict())
+    ReplayJournal(tmp_path).flush(learner.replay, segment_id=0)
+    with pytest.raises(ValueError, match="ReplayJournal"):
+        DQNLearner(small_config("paper")).load_state_dict(learner.state_dict(include_replay_storage=False))

@@ -1,0 +1,195 @@
+"""ReplayBuffer ring semantics, state round trip and the incremental ReplayJournal."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from sar_agent.checkpoint import load_checkpoint, save_checkpoint
+from sar_agent.replay import ReplayBuffer, ReplayJournal
+
+torch.set_num_threads(1)
+
+OBS_SHAPE = (4, 5, 3)
+ARRAY_NAMES = ("observations", "next_observations", "actions", "rewards", "discounts")
+
+
+def transition(index: int) -> tuple[np.ndarray, int, float, np.ndarray, float]:
+    """A transition whose every field encodes its global index, so slots are checkable."""
+    obs = np.full(OBS_SHAPE, index % 256, dtype=np.uint8)
+    next_obs = np.full(OBS_SHAPE, (index + 1) % 256, dtype=np.uint8)
+    return obs, index % 5, float(index), next_obs, 0.0 if index % 7 == 0 else 0.99
+
+
+def fill(buffer: ReplayBuffer, start: int, count: int) -> int:
+    for index in range(start, start + count):
+        buffer.add(*transition(index))
+    return start + count
+
+
+def assert_same_storage(a: ReplayBuffer, b: ReplayBuffer) -> None:
+    for name in ARRAY_NAMES:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert (a.pos, a.full, a.total_added, len(a)) == (b.pos, b.full, b.total_added, len(b))
+
+
+def assert_same_samples(a: ReplayBuffer, b: ReplayBuffer, draws: int = 5) -> None:
+    for _ in range(draws):
+        for x, y in zip(a.sample(8), b.sample(8)):
+            assert torch.equal(x, y)
+
+
+def test_ring_wraps_and_overwrites_oldest() -> None:
+    buffer = ReplayBuffer(5, OBS_SHAPE, seed=0)
+    fill(buffer, 0, 7)
+    assert (buffer.pos, buffer.full, len(buffer), buffer.total_added) == (2, True, 5, 7)
+    # Slots 0 and 1 now hold transitions 5 and 6, slots 2..4 still 2..4.
+    assert buffer.rewards.tolist() == [5.0, 6.0, 2.0, 3.0, 4.0]
+    assert buffer.observations[1, 0, 0, 0] == 6 and buffer.next_observations[1, 0, 0, 0] == 7
+    assert buffer.discounts[0] == pytest.approx(0.99) and buffer.discounts[2] == pytest.approx(0.99)
+
+
+def test_sample_only_from_filled_part_and_dtypes() -> None:
+    buffer = ReplayBuffer(100, OBS_SHAPE, seed=1)
+    fill(buffer, 1, 3)  # rewards 1, 2, 3 in slots 0..2; slots 3.. are zeros
+    batch = buffer.sample(500)
+    assert set(batch.rewards.tolist()) == {1.0, 2.0, 3.0}
+    assert batch.observations.dtype == torch.uint8 and batch.observations.shape == (500, *OBS_SHAPE)
+    assert batch.actions.dtype == torch.int64 and batch.discounts.dtype == torch.float32
+    # Each sampled row is one consistent transition.
+    assert torch.equal(batch.observations[:, 0, 0, 0].float(), batch.rewards)
+
+
+def test_sample_empty_buffer_raises() -> None:
+    with pytest.raises(ValueError, match="empty"):
+        ReplayBuffer(4, OBS_SHAPE, seed=0).sample(2)
+
+
+def test_state_dict_round_trip_through_checkpoint(tmp_path: Path) -> None:
+    original = ReplayBuffer(6, OBS_SHAPE, seed=3)
+    fill(original, 0, 9)
+    original.sample(4)  # advance the sampling RNG so its state matters
+    save_checkpoint(tmp_path / "replay.pt", original.state_dict())
+    restored = ReplayBuffer(6, OBS_SHAPE, seed=99)
+    restored.load_state_dict(load_checkpoint(tmp_path / "replay.pt"))
+    assert_same_storage(original, restored)
+    assert_same_samples(original, restored)
+
+
+def test_state_dict_is_a_snapshot() -> None:
+    buffer = ReplayBuffer(4, OBS_SHAPE, seed=0)
+    fill(buffer, 0, 2)
+    state = buffer.state_dict()
+    fill(buffer, 2, 3)
+    assert state["storage"]["rewards"].tolist() == [0.0, 1.0, 0.0, 0.0]
+
+
+def test_load_state_dict_refuses_other_geometry() -> None:
+    state = ReplayBuffer(4, OBS_SHAPE, seed=0).state_dict()
+    with pytest.raises(ValueError, match="capacity"):
+        ReplayBuffer(5, OBS_SHAPE, seed=0).load_state_dict(state)
+
+
+def test_small_state_refused_while_transitions_are_unjournaled(tmp_path: Path) -> None:
+    buffer = ReplayBuffer(4, OBS_SHAPE, seed=0)
+    fill(buffer, 0, 2)
+    with pytest.raises(RuntimeError, match="flush"):
+        buffer.state_dict(include_storage=False)
+    ReplayJournal(tmp_path).flush(buffer, segment_id=0)
+    assert "storage" not in buffer.state_dict(include_storage=False)
+
+
+# Episode lengths chosen so the 16-slot ring wraps several times, including one episode
+# longer than the whole ring.
+EPISODE_LENGTHS = (5, 7, 3, 9, 6, 20, 4, 8, 2)
+CAPACITY = 16
+
+
+def run_episodes_with_flushes(buffer: ReplayBuffer, journal: ReplayJournal) -> list[dict]:
+    """Fill the buffer episode by episode; return the small state after each flush."""
+    states, next_index = [], 0
+    for episode, length in enumerate(EPISODE_LENGTHS):
+        next_index = fill(buffer, next_index, length)
+        buffer.sample(3)  # the sampling RNG advances between checkpoints in real training
+        journal.flush(buffer, segment_id=episode)
+        states.append(buffer.state_dict(include_storage=False))
+    return states
+
+
+def test_journal_restore_is_byte_identical_and_samples_match(tmp_path: Path) -> None:
+    original = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=5)
+    journal = ReplayJournal(tmp_path / "replay")
+    state = run_episodes_with_flushes(original, journal)[-1]
+    restored = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=123)
+    ReplayJournal(tmp_path / "replay").restore(restored, state)
+    assert original.total_added == sum(EPISODE_LENGTHS) and original.full
+    assert_same_storage(original, restored)
+    assert_same_samples(original, restored)
+    # Dead segments were pruned: only the last few episodes can still be in 16 slots.
+    assert len(list((tmp_path / "replay").glob("segment_*.npz"))) <= 4
+
+
+def test_journal_restore_from_every_checkpoint_survives_one_more_flush(tmp_path: Path) -> None:
+    """A crash between flush k+1 and checkpoint k+1: checkpoint k must still restore.
+
+    This covers both an orphan segment k+1 on disk and segments retired by flush k+1.
+    """
+    snapshots = []
+    buffer = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=7)
+    journal_dir = tmp_path / "replay"
+    journal = ReplayJournal(journal_dir)
+    next_index = 0
+    for episode, length in enumerate(EPISODE_LENGTHS):
+        next_index = fill(buffer, next_index, length)
+        journal.flush(buffer, segment_id=episode)
+        if snapshots:  # disk now holds flush `episode`; checkpoint `episode - 1` is the durable one
+            state, arrays = snapshots[-1]
+            crash_dir = tmp_path / f"crash_{episode}"
+            shutil.copytree(journal_dir, crash_dir)
+            restored = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0)
+            ReplayJournal(crash_dir).restore(restored, state)
+            for name in ARRAY_NAMES:
+                np.testing.assert_array_equal(getattr(restored, name), arrays[name], err_msg=name)
+            assert restored.total_added == state["total_added"]
+            assert not (crash_dir / f"segment_{episode:06d}.npz").exists()  # orphan removed
+        snapshots.append((buffer.state_dict(include_storage=False), {n: getattr(buffer, n).copy() for n in ARRAY_NAMES}))
+
+
+def test_restored_buffer_keeps_journaling(tmp_path: Path) -> None:
+    original = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=2)
+    journal_dir = tmp_path / "replay"
+    state = run_episodes_with_flushes(original, ReplayJournal(journal_dir))[-1]
+    resumed = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0)
+    resumed_journal = ReplayJournal(journal_dir)
+    resumed_journal.restore(resumed, state)
+    for buffer, journal in ((original, None), (resumed, resumed_journal)):
+        fill(buffer, sum(EPISODE_LENGTHS), 11)
+        if journal is not None:
+            journal.flush(buffer, segment_id=len(EPISODE_LENGTHS))
+    again = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0)
+    ReplayJournal(journal_dir).restore(again, resumed.state_dict(include_storage=False))
+    assert_same_storage(original, again)
+    assert_same_samples(original, again)
+
+
+def test_restore_reports_missing_segment(tmp_path: Path) -> None:
+    buffer = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0)
+    state = run_episodes_with_flushes(buffer, ReplayJournal(tmp_path))[-1]
+    for path in tmp_path.glob("segment_*.npz"):
+        path.unlink()
+    with pytest.raises(FileNotFoundError, match="segment"):
+        ReplayJournal(tmp_path).restore(ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0), state)
+
+
+def test_flush_refuses_non_increasing_segment_id(tmp_path: Path) -> None:
+    buffer = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0)
+    journal = ReplayJournal(tmp_path)
+    fill(buffer, 0, 3)
+    journal.flush(buffer, segment_id=4)
+    fill(buffer, 3, 3)
+    with pytest.raises(ValueError, match="increase"):
+        journal.flush(buffer, segment_id=4)

@@ -1,0 +1,360 @@
+"""The protocol loop on DirectEnv with tiny configs: logs, schedule, eval/random modes, timeouts (no ROS)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from sar_agent.checkpoint import load_checkpoint
+from sar_agent.dqn import epsilon_at, make_config
+from sar_agent.envs import DirectEnv
+from sar_agent.trainer import CHECKPOINT_NAME, EVAL_SEED_OFFSET, EpisodeRecord, NoHooks, RunConfig, Runner, \
+    StepRecord, format_episode, per_part, summarize
+
+EPISODES, PER_PART, MAX_STEPS = 6, 4, 25
+COMPARED = ("mode", "part", "episode", "steps", "success", "episode_return", "epsilon", "loss", "arena_seed",
+            "arena_index", "final_distance", "timed_out")
+
+
+def tiny_dqn(preset: str = "paper", **overrides: Any):
+    settings = dict(learning_starts=20, buffer_size=500, batch_size=8, target_update_interval=50,
+                    episodes_per_part=PER_PART, epsilon_decay_episodes=2)
+    return make_config(preset, **{**settings, **overrides})
+
+
+def train_run(output_dir: Path, episodes: int = EPISODES) -> RunConfig:
+    return RunConfig(episodes=episodes, episodes_per_part=PER_PART, max_steps=MAX_STEPS, output_dir=output_dir)
+
+
+class StepLog(NoHooks):
+    def __init__(self) -> None:
+        self.steps: list[StepRecord] = []
+        self.starts: list[tuple[str, int, dict]] = []
+
+    def on_episode_start(self, mode: str, episode: int, info: dict[str, Any]) -> None:
+        self.starts.append((mode, episode, info))
+
+    def on_step(self, record: StepRecord) -> None:
+        self.steps.append(record)
+
+
+class SpyEnv(DirectEnv):
+    """DirectEnv that remembers the options of every reset; ``cap`` shortens episodes behind the trainer."""
+
+    def __init__(self, cap: int | None = None) -> None:
+        super().__init__()
+        self.cap = cap
+        self.options_seen: list[dict] = []
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self.options_seen.append(dict(options or {}))
+        if self.cap is not None and options:
+            options = {**options, "max_steps": min(self.cap, int(options.get("max_steps", self.cap)))}
+        return super().reset(seed=seed, options=options)
+
+
+def comparable(records: list[EpisodeRecord]) -> list[tuple]:
+    return [tuple("nan" if isinstance(v, float) and math.isnan(v) else v for v in
+                  (getattr(r, name) for name in COMPARED)) for r in records]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    out = tmp_path_factory.mktemp("train")
+    env, hooks, lines = DirectEnv(), StepLog(), []
+    runner = Runner(env, train_run(out), tiny_dqn(), hooks=hooks, log=lines.append)
+    records = runner.execute()
+    env.close()
+    return {"out": out, "runner": runner, "records": records, "hooks": hooks, "lines": lines}
+
+
+# --- training ---------------------------------------------------------------------------------
+def test_training_writes_checkpoint_log_and_summary(trained: dict[str, Any]) -> None:
+    out: Path = trained["out"]
+    assert (out / CHECKPOINT_NAME).is_file()
+    assert (out / "replay").is_dir()
+    with (out / "episodes.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == EPISODES
+    assert [int(r["episode"]) for r in rows] == list(range(EPISODES))
+    assert [int(r["part"]) for r in rows] == [e // PER_PART for e in range(EPISODES)]
+    assert [int(r["arena_index"]) for r in rows] == list(range(EPISODES))
+    assert {r["arena_seed"] for r in rows} == {"0"}
+    assert all(1 <= int(r["steps"]) <= MAX_STEPS for r in rows)
+    summary = json.loads((out / "episodes_summary.json").read_text())
+    assert summary["mode"] == "train" and summary["preset"] == "paper"
+    assert summary["step_limit"] == MAX_STEPS and summary["arena_seed"] == 0
+    assert summary["table2"]["episodes"] == EPISODES
+    assert [part["part"] for part in summary["table1"]] == [0, 1]
+    assert [part["episodes"] for part in summary["table1"]] == [PER_PART, EPISODES - PER_PART]
+    assert [part["first_episode"] for part in summary["table1"]] == [0, PER_PART]
+
+
+def test_csv_matches_the_records(trained: dict[str, Any]) -> None:
+    with (trained["out"] / "episodes.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    for row, record in zip(rows, trained["records"], strict=True):
+        assert int(row["steps"]) == record.steps
+        assert row["success"] == str(record.success)
+        assert float(row["episode_return"]) == record.episode_return
+        assert float(row["epsilon"]) == record.epsilon
+        assert (math.isnan(record.loss) and row["loss"] == "nan") or float(row["loss"]) == record.loss
+
+
+def test_epsilon_follows_the_part_schedule(trained: dict[str, Any]) -> None:
+    epsilons = [r.epsilon for r in trained["records"]]
+    assert epsilons == pytest.approx([1.0, 0.55, 0.1, 0.1, 1.0, 0.55])
+    assert epsilons == [epsilon_at(e, tiny_dqn()) for e in range(EPISODES)]
+    # Every step of an episode uses that episode's epsilon.
+    for step in trained["hooks"].steps:
+        assert step.epsilon == epsilons[step.episode]
+
+
+def test_learning_happens_after_learning_starts(trained: dict[str, Any]) -> None:
+    records, learner = trained["records"], trained["runner"].learner
+    total = sum(r.steps for r in records)
+    assert learner.env_steps == total
+    assert len(learner.replay) == total
+    # One update per 4 env steps from env step 20 on (the update runs while the env steps).
+    assert learner.gradient_steps == sum(1 for n in range(total) if n >= 20 and n % 4 == 0)
+    start = 0
+    for r in records:
+        learned = any(n >= 20 and n % 4 == 0 for n in range(start, start + r.steps))
+        assert math.isfinite(r.loss) == learned, r.episode
+        start += r.steps
+
+
+def test_step_records_and_returns_add_up(trained: dict[str, Any]) -> None:
+    hooks, records = trained["hooks"], trained["records"]
+    for record in records:
+        steps = [s for s in hooks.steps if s.episode == record.episode]
+        assert [s.step for s in steps] == list(range(1, record.steps + 1))
+        assert sum(s.reward for s in steps) == pytest.approx(record.episode_return)
+        assert all(len(s.q_values) == 5 for s in steps)
+        assert steps[-1].distance == record.final_distance
+    stamps = [s.stamp_ns for s in hooks.steps]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)  # sim time, monotonic
+    assert all("stamp_ns" in info for _, _, info in hooks.starts)  # what agent_node stamps records with
+
+
+def test_one_log_line_per_episode(trained: dict[str, Any]) -> None:
+    episode_lines = [line for line in trained["lines"] if line.startswith("[train]")]
+    assert len(episode_lines) == EPISODES
+    first = trained["records"][0]
+    assert episode_lines[0].startswith(f"[train] part 1 ep    1/6 eps 1.00 steps {first.steps:4d} ")
+    assert episode_lines[4].startswith("[train] part 2 ep    5/6 eps 1.00 ")
+
+
+def test_checkpoint_holds_the_learner_and_records(trained: dict[str, Any]) -> None:
+    payload = load_checkpoint(trained["out"] / CHECKPOINT_NAME)
+    assert payload["next_episode"] == EPISODES
+    assert len(payload["records"]) == EPISODES
+    online = trained["runner"].learner.online.state_dict()
+    for name, tensor in payload["learner"]["online"].items():
+        assert torch.equal(tensor, online[name]), name
+
+
+def test_finished_run_is_not_trained_again(trained: dict[str, Any]) -> None:
+    env, lines = DirectEnv(), []
+    try:
+        runner = Runner(env, train_run(trained["out"]), tiny_dqn(), log=lines.append)
+        records = runner.execute()
+    finally:
+        env.close()
+    assert comparable(records) == comparable(trained["records"])
+    assert any(line.startswith("resumed from") for line in lines)
+    assert not any(line.startswith("[train]") for line in lines)
+
+
+def test_graceful_stop_then_resume_equals_uninterrupted(trained: dict[str, Any], tmp_path: Path) -> None:
+    env = DirectEnv()
+    try:
+        first = Runner(env, train_run(tmp_path), tiny_dqn(), log=lambda _line: None)
+        first.should_stop = lambda: first.next_episode >= 2
+        assert len(first.execute()) == 2
+        assert not (tmp_path / "episodes_summary.json").exists()  # only a finished run is summarised
+        second = Runner(env, train_run(tmp_path), tiny_dqn(), log=lambda _line: None)
+        records = second.execute()
+    finally:
+        env.close()
+    assert comparable(records) == comparable(trained["records"])
+    final = trained["runner"].learner.online.state_dict()
+    for name, tensor in second.learner.online.state_dict().items():
+        assert torch.equal(tensor, final[name]), name
+
+
+# --- evaluation and random -------------------------------------------------------------------
+def test_eval_loads_the_checkpoint_and_acts_greedily(trained: dict[str, Any]) -> None:
+    out: Path = trained["out"]
+    env, hooks = SpyEnv(), StepLog()
+    run = RunConfig(mode="eval", eval_episodes=2, max_steps=MAX_STEPS, output_dir=out)
+    try:
+        # A different learner config on purpose: evaluation must use the checkpoint's network.
+        runner = Runner(env, run, tiny_dqn("strong"), hooks=hooks, log=lambda _line: None)
+        records = runner.execute()
+    finally:
+        env.close()
+    assert runner.learner.cfg == tiny_dqn()
+    saved = load_checkpoint(out / CHECKPOINT_NAME)["learner"]["online"]
+    for name, tensor in runner.learner.online.state_dict().items():
+        assert torch.equal(tensor, saved[name]), name
+    assert [r.mode for r in records] == ["eval", "eval"]
+    assert [r.epsilon for r in records] == [0.0, 0.0]
+    assert [(r.arena_seed, r.arena_index) for r in records] == [(EVAL_SEED_OFFSET, 0), (EVAL_SEED_OFFSET, 1)]
+    assert [o["max_steps"] for o in env.options_seen] == [MAX_STEPS, MAX_STEPS]
+    assert [o["arena_seed"] for o in env.options_seen] == [EVAL_SEED_OFFSET] * 2
+    for step in hooks.steps:
+        assert step.action == int(np.argmax(step.q_values))  # greedy
+    assert all(r.steps <= MAX_STEPS for r in records)
+    assert (out / "eval_2.csv").is_file()
+    summary = json.loads((out / "eval_2_summary.json").read_text())
+    assert summary["mode"] == "eval" and summary["arena_seed"] == EVAL_SEED_OFFSET
+    assert summary["table2"]["episodes"] == 2 and "table1" not in summary
+    # Evaluation leaves the training run alone.
+    assert load_checkpoint(out / CHECKPOINT_NAME)["next_episode"] == EPISODES
+
+
+def test_eval_defaults_to_400_steps_and_offset_seed(trained: dict[str, Any], tmp_path: Path) -> None:
+    env = SpyEnv(cap=3)  # the env is told 400; the spy keeps the test short
+    run = RunConfig(mode="eval", eval_episodes=1, seed=5, output_dir=tmp_path,
+                    checkpoint=trained["out"] / CHECKPOINT_NAME)
+    assert run.step_limit == 400 and run.arena_seed == 5 + EVAL_SEED_OFFSET
+    try:
+        records = Runner(env, run, tiny_dqn(), log=lambda _line: None).execute()
+    finally:
+        env.close()
+    assert env.options_seen == [{"arena_seed": 5 + EVAL_SEED_OFFSET, "arena_index": 0, "max_steps": 400}]
+    assert records[0].arena_seed == 5 + EVAL_SEED_OFFSET
+    assert json.loads((tmp_path / "eval_1_summary.json").read_text())["step_limit"] == 400
+
+
+def test_explicit_eval_seed_and_training_limits() -> None:
+    assert RunConfig(mode="eval", eval_seed=42).arena_seed == 42
+    assert RunConfig(mode="train").step_limit == 1000
+    assert RunConfig(mode="random").step_limit == 400
+    assert RunConfig(mode="eval", max_steps=30).step_limit == 30
+    for bad in ({"mode": "play"}, {"episodes": -1}, {"episodes_per_part": 0}, {"eval_epsilon": 1.5},
+                {"max_steps": -1}):
+        with pytest.raises(ValueError):
+            RunConfig(**bad)
+
+
+def test_eval_without_checkpoint_fails_clearly(tmp_path: Path) -> None:
+    env = DirectEnv()
+    try:
+        runner = Runner(env, RunConfig(mode="eval", eval_episodes=1, output_dir=tmp_path), tiny_dqn(),
+                        log=lambda _line: None)
+        with pytest.raises(FileNotFoundError):
+            runner.execute()
+    finally:
+        env.close()
+
+
+def test_random_mode_needs_no_checkpoint(tmp_path: Path) -> None:
+    env = SpyEnv()
+    run = RunConfig(mode="random", eval_episodes=2, max_steps=10, output_dir=tmp_path)
+    try:
+        runner = Runner(env, run, tiny_dqn(), log=lambda _line: None)
+        records = runner.execute()
+    finally:
+        env.close()
+    assert runner.learner is None
+    assert len(records) == 2 and all(r.mode == "random" and r.epsilon == 1.0 for r in records)
+    assert all(r.steps <= 10 for r in records)
+    assert [o["arena_seed"] for o in env.options_seen] == [EVAL_SEED_OFFSET] * 2
+    assert not (tmp_path / CHECKPOINT_NAME).exists()
+    assert (tmp_path / "random_2.csv").is_file()
+    assert json.loads((tmp_path / "random_2_summary.json").read_text())["preset"] == "random"
+
+
+# --- observation timeouts ----------------------------------------------------------------------
+class TimeoutEnv:
+    """A stand-in for RosEnv: distinct images per step; step ``timeout_at[episode]`` never arrives."""
+
+    BROKEN = np.full((39, 52, 3), 255, np.uint8)
+
+    def __init__(self, timeout_at: dict[int, int]) -> None:
+        self.action_space = gym.spaces.Discrete(5)
+        self.timeout_at = timeout_at
+        self.episode, self.steps, self.max_steps = -1, 0, 0
+
+    def _image(self) -> np.ndarray:
+        rng = np.random.default_rng([self.episode, self.steps])
+        return rng.integers(0, 200, size=(39, 52, 3), dtype=np.uint8)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self.episode, self.steps = int(options["arena_index"]), 0
+        self.max_steps = int(options["max_steps"])
+        return self._image(), {"distance": 1.0, "stamp_ns": 0}
+
+    def step_async(self, action: int) -> None:
+        self.pending = action
+
+    def step_wait(self):
+        if self.timeout_at.get(self.episode) == self.steps:
+            return self.BROKEN.copy(), 0.0, False, True, {"timeout": True}
+        self.steps += 1
+        return self._image(), 0.5, False, self.steps >= self.max_steps, {"distance": 1.0 - 0.005 * self.steps}
+
+
+class ReplayLengths(NoHooks):
+    def __init__(self) -> None:
+        self.runner: Runner | None = None
+        self.after_step: list[int] = []
+        self.at_end: list[int] = []
+
+    def on_step(self, record: StepRecord) -> None:
+        self.after_step.append(len(self.runner.learner.replay))
+
+    def on_episode_end(self, record: EpisodeRecord) -> None:
+        self.at_end.append(len(self.runner.learner.replay))
+
+
+@pytest.mark.parametrize("preset", ["paper", "strong"])
+def test_observation_timeout_truncates_and_is_not_stored(preset: str, tmp_path: Path) -> None:
+    env, hooks = TimeoutEnv({0: 7, 2: 0}), ReplayLengths()
+    run = RunConfig(episodes=3, episodes_per_part=PER_PART, max_steps=12, output_dir=tmp_path)
+    runner = Runner(env, run, tiny_dqn(preset, learning_starts=5), hooks=hooks, log=lambda _line: None)
+    hooks.runner = runner
+    records = runner.execute()
+    assert [r.timed_out for r in records] == [True, False, True]
+    assert [r.steps for r in records] == [7, 12, 0]
+    assert not records[0].success and records[0].episode_return == pytest.approx(7 * 0.5)
+    # Every transition that was observed is stored once; the one spanning the gap never is.
+    assert hooks.at_end == [7, 19, 19]
+    if preset == "paper":  # 1-step returns: nothing pending, the timed-out step adds nothing
+        assert hooks.after_step[6] == hooks.at_end[0]
+    replay = runner.learner.replay
+    stored = np.concatenate([replay.observations[:len(replay)], replay.next_observations[:len(replay)]])
+    assert not (stored == TimeoutEnv.BROKEN).all(axis=(1, 2, 3)).any()
+    assert runner.learner.episodes_discarded == 2
+    assert runner.learner.env_steps == 19
+    with (tmp_path / "episodes.csv").open() as handle:
+        assert [row["timed_out"] for row in csv.DictReader(handle)] == ["True", "False", "True"]
+    assert "(observation timeout)" in format_episode(records[0], 3, 0.0)
+
+
+# --- tables ----------------------------------------------------------------------------------
+def record(episode: int, steps: int, success: bool) -> EpisodeRecord:
+    return EpisodeRecord("train", episode // 2, episode, steps, success, 0.0, 1.0, math.nan, 0, episode, 0.0,
+                         0.0, 0.0)
+
+
+def test_summaries_are_the_papers_tables() -> None:
+    records = [record(0, 100, False), record(1, 30, True), record(2, 50, True), record(3, 400, False)]
+    table2 = summarize(records)
+    assert table2 == {"episodes": 4, "average_steps": 145.0, "success_rate": 0.5, "minimum_steps": 30.0}
+    table1 = per_part(records, 2)
+    assert [(p["part"], p["first_episode"], p["success_rate"], p["minimum_steps"]) for p in table1] == \
+        [(0, 0, 0.5, 30.0), (1, 2, 0.5, 50.0)]
+    empty = summarize([])
+    assert empty["episodes"] == 0 and math.isnan(empty["success_rate"])
+    assert math.isnan(summarize([record(0, 10, False)])["minimum_steps"])
