@@ -1,5 +1,10 @@
-"""Training throughput: the same Runner loop on DirectEnv (in-process) and on RosEnv (through a
-sim_node process), side by side in one run; prints env steps/s of each and their ratio.
+"""Training throughput, side by side in one run, with the same Runner loop and learner:
+
+  1. DirectEnv: the world in this process, no ROS;
+  2. the real AgentNode (RosEnv over a sim_node process), recording off;
+  3. the same with the default recording (record:=light) and with everything (record:=all).
+
+Prints env steps/s of each and the ratios the targets are stated in.
 
     .venv/bin/python benchmarks/bench_training.py [--preset paper] [--episodes 3] [--max-steps 400]
 """
@@ -22,45 +27,36 @@ from sar_agent.dqn import make_config  # noqa: E402
 from sar_agent.envs import DirectEnv  # noqa: E402
 from sar_agent.trainer import Runner, RunConfig  # noqa: E402
 
-
-def steps_per_second(env: object, preset: str, episodes: int, max_steps: int, hooks: object = None) -> float:
-    # learning_starts=0 so every measured step pays for the learning it will pay for in a real run.
-    dqn = make_config(preset, learning_starts=64)
-    with tempfile.TemporaryDirectory() as out:
-        run = RunConfig(episodes=episodes, max_steps=max_steps, output_dir=Path(out))
-        runner = Runner(env, run, dqn, log=lambda _line: None, **({"hooks": hooks} if hooks else {}))
-        start = time.perf_counter()
-        records = runner.execute()
-        elapsed = time.perf_counter() - start
-    return sum(r.steps for r in records) / elapsed
+LEARNING_STARTS = 64  # early, so nearly every measured step pays for learning as in a real run
 
 
-def ros_steps_per_second(preset: str, episodes: int, max_steps: int) -> float:
+def measure(env: object, preset: str, episodes: int, max_steps: int, out: Path, hooks: object = None) -> float:
+    dqn = make_config(preset, learning_starts=LEARNING_STARTS)
+    run = RunConfig(episodes=episodes, max_steps=max_steps, output_dir=out)
+    extra = {"hooks": hooks} if hooks is not None else {}
+    start = time.perf_counter()
+    records = Runner(env, run, dqn, log=lambda _line: None, **extra).execute()
+    return sum(r.steps for r in records) / (time.perf_counter() - start)
+
+
+def through_ros(preset: str, episodes: int, max_steps: int, record: str, out: Path) -> float:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
 
-    from sar_agent.ros_env import RosEnv
+    from sar_agent.agent_node import AgentNode
 
-    sim = subprocess.Popen([str(Path(sys.executable).parent / "sim_node")], stdout=subprocess.DEVNULL,
-                           stderr=subprocess.DEVNULL)
-    rclpy.init()
-    node = Node("bench_agent")
-    if os.environ.get("SAR_EXECUTOR") == "events":
-        from rclpy.experimental import EventsExecutor
-        executor = EventsExecutor()
-    else:
-        executor = SingleThreadedExecutor()
+    rclpy.init(args=["--ros-args", "-p", f"record:={record}", "-p", f"bag_dir:={out / 'bag'}"])
+    node = AgentNode()
+    executor = SingleThreadedExecutor()
     executor.add_node(node)
     threading.Thread(target=executor.spin, daemon=True).start()
     try:
-        return steps_per_second(RosEnv(node), preset, episodes, max_steps)
+        return measure(node.env, preset, episodes, max_steps, out, hooks=node)
     finally:
         executor.shutdown()
+        node.recorder.close()
         node.destroy_node()
         rclpy.shutdown()
-        sim.terminate()
-        sim.wait(10)
 
 
 def main() -> None:
@@ -69,11 +65,28 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=3)
     parser.add_argument("--max-steps", type=int, default=400)
     args = parser.parse_args()
-    direct = steps_per_second(DirectEnv(), args.preset, args.episodes, args.max_steps)
-    ros = ros_steps_per_second(args.preset, args.episodes, args.max_steps)
-    print(f"training steps/s, DirectEnv (one process):        {direct:7.1f}")
-    print(f"training steps/s, RosEnv + sim_node (two procs):  {ros:7.1f}")
-    print(f"ratio ROS / direct:                               {ros / direct:7.3f}   target >= 0.8")
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        direct = measure(DirectEnv(), args.preset, args.episodes, args.max_steps, root / "direct")
+        sim = subprocess.Popen([str(Path(sys.executable).parent / "sim_node")], stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+        try:
+            ros = {mode: through_ros(args.preset, args.episodes, args.max_steps, mode, root / mode)
+                   for mode in ("off", "light", "all")}
+        finally:
+            sim.terminate()
+            sim.wait(10)
+        sizes = {mode: sum(f.stat().st_size for f in (root / mode / "bag").glob("*.mcap")) for mode in ros}
+    steps = args.episodes * args.max_steps
+    print(f"preset {args.preset}, {args.episodes} episodes x {args.max_steps} steps, learning from step "
+          f"{LEARNING_STARTS}")
+    print(f"training steps/s, DirectEnv (one process):            {direct:7.1f}")
+    for mode, rate in ros.items():
+        print(f"training steps/s, AgentNode + sim_node, record={mode:5s}: {rate:7.1f}   "
+              f"bag {sizes[mode] / 1e6:6.2f} MB ({sizes[mode] / max(steps, 1) / 1e3:.2f} kB/step)")
+    print(f"ratio ROS (record=off) / direct:      {ros['off'] / direct:6.3f}   target >= 0.8")
+    print(f"ratio record=light / record=off:      {ros['light'] / ros['off']:6.3f}   target >= 0.9")
+    print(f"ratio record=all / record=off:        {ros['all'] / ros['off']:6.3f}")
 
 
 if __name__ == "__main__":

@@ -21,3 +21,6 @@ sar_agent:
     observation_timeout: 5.0
     image_width: 52
     image_height: 39
+    record: light
+    frames_every: 25
+    bag_dir: ""

@@ -104,7 +104,9 @@ class AgentNode(Node):
                            observation_timeout=float(timeout))
         overrides: dict[str, Any] = {"preset": str(preset), "seed": int(seed),
                                      "image_shape": (int(height), int(width), 3),
-                                     "episodes_per_part": int(per_part_)}
+                                     "episodes_per_part": int(per_part_),
+                                     # The paper decays epsilon over the first half of each part.
+                                     "epsilon_decay_episodes": int(per_part_) // 2}
         if int(learning_starts) >= 0:
             overrides["learning_starts"] = int(learning_starts)
         stem = "train" if run.mode == "train" else f"{run.mode}_{run.eval_episodes}"
@@ -150,6 +152,14 @@ def report(runner: Runner, log: Any) -> None:
         f"minimum steps {summary['minimum_steps']}")
 
 
+def spin_quietly(executor: SingleThreadedExecutor) -> None:
+    """The background spin: a shutdown from outside ends it without a traceback."""
+    try:
+        executor.spin()
+    except (ExternalShutdownException, KeyboardInterrupt):
+        pass
+
+
 def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
     node: AgentNode | None = None
@@ -158,7 +168,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = AgentNode()
         executor.add_node(node)
-        threading.Thread(target=executor.spin, daemon=True).start()
+        threading.Thread(target=spin_quietly, args=(executor,), daemon=True).start()
         dqn = make_config(**node.overrides)
         log = node.get_logger().info
         log(f"run: {node.run_config}")

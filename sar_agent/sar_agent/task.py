@@ -22,7 +22,7 @@ class Action:
 
 # The paper does not list its actions; five wheel-speed pairs cover driving, arcs and turning on the
 # spot. Over a 0.5 s control period: forward 6.3 cm; an arc 4.7 cm while turning 35 deg; a turn on
-# the spot 17 deg (small enough to aim at a victim 2 px wide).
+# the spot 35 deg (about 2/3 of the camera's 48 deg field of view, so a turn keeps part of the view).
 ACTIONS: tuple[Action, ...] = (
     Action("forward", WheelSpeeds(FULL, FULL)),
     Action("forward_left", WheelSpeeds(HALF, FULL)),

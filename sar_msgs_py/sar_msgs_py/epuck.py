@@ -58,4 +58,7 @@ def clip_wheel_speeds(speeds: WheelSpeeds, limit: float = MAX_WHEEL_SPEED) -> tu
     if peak <= limit:
         return speeds, False
     scale = limit / peak
-    return WheelSpeeds(speeds.left * scale, speeds.right * scale), True
+    # A full-speed cmd_vel comes back from the twist round trip a few ulps above the limit
+    # (6.280000000000001): scale it as any other, but it is not worth a "clipped" warning.
+    clipped = peak > limit * (1.0 + 1e-9)
+    return WheelSpeeds(speeds.left * scale, speeds.right * scale), clipped

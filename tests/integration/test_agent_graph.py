@@ -135,7 +135,9 @@ def launch(mode: str, output_dir: Path, *params: str, log: Path, timeout: float 
     for param in params:
         args += ["-p", param]
     with log.open("w") as handle:
-        done = subprocess.run(args, env=child_env(), stdout=handle, stderr=subprocess.STDOUT, timeout=timeout)
+        # In a folder of its own: the agent may write bags relative to its working directory.
+        done = subprocess.run(args, env=child_env(), stdout=handle, stderr=subprocess.STDOUT, timeout=timeout,
+                              cwd=log.parent)
     text = log.read_text(errors="replace")
     assert done.returncode == 0, f"sar_launch {mode} exited {done.returncode}:\n{text[-4000:]}"
     return text
@@ -213,11 +215,14 @@ def test_ros_env_passes_check_env_and_matches_direct_env(tmp_path: Path) -> None
 # --- (2) training and evaluation through the graph ----------------------------------------------
 def test_train_then_eval_through_the_launcher(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    text = launch("train", out, "episodes:=3", "max_steps:=30", "learning_starts:=20", log=tmp_path / "train.log")
+    text = launch("train", out, "episodes:=3", "max_steps:=30", "learning_starts:=20", "episodes_per_part:=2",
+                  log=tmp_path / "train.log")
     assert (out / "checkpoint.pt").is_file()
     rows = csv_rows(out / "episodes.csv")
     assert len(rows) == 3
     assert [int(r["arena_index"]) for r in rows] == [0, 1, 2]
+    assert [r["part"] for r in rows] == ["0", "0", "1"]
+    assert [float(r["epsilon"]) for r in rows][0::2] == [1.0, 1.0]  # epsilon restarts with every part
     assert all(1 <= int(r["steps"]) <= 30 and r["timed_out"] == "False" for r in rows)
     assert [m.group(2) for m in EPISODE_LINE.finditer(text)] == ["1", "2", "3"]
     payload = load_checkpoint(out / "checkpoint.pt")
@@ -234,18 +239,10 @@ def test_train_then_eval_through_the_launcher(tmp_path: Path) -> None:
     assert load_checkpoint(out / "checkpoint.pt")["next_episode"] == 3  # evaluation does not train
 
 
-@pytest.mark.xfail(strict=True, reason="agent_node passes episodes_per_part to make_config but keeps the "
-                   "preset's epsilon_decay_episodes=25, so any episodes_per_part < 25 fails DQNConfig validation")
-def test_short_parts_through_the_launcher(tmp_path: Path) -> None:
-    out = tmp_path / "run"
-    launch("train", out, "episodes:=3", "max_steps:=30", "learning_starts:=20", "episodes_per_part:=2",
-           log=tmp_path / "train.log")
-    assert [r["part"] for r in csv_rows(out / "episodes.csv")] == ["0", "0", "1"]
-
-
 # --- (3) malformed input at the agent ------------------------------------------------------------
 class FakeSimulator:
-    """A "simulator" in the test process: good observations on reset, garbage on commands (mode 'bad')."""
+    """A "simulator" in the test process: good observations on reset; on commands garbage (mode 'bad'),
+    good observations ('good') or nothing ('silent')."""
 
     HEIGHT, WIDTH = 39, 52
 
@@ -270,6 +267,8 @@ class FakeSimulator:
 
     def on_command(self, msg: Twist) -> None:
         self.stamp_ns += 500_000_000
+        if self.mode == "silent":
+            return
         if self.mode == "good":
             self.x -= 0.05
             self.publish_good()
@@ -350,12 +349,35 @@ def test_malformed_input_is_counted_and_the_step_times_out_cleanly() -> None:
         assert env.counters["observation_timeouts"] == 1
 
 
+def test_shutdown_while_waiting_ends_the_step_at_once() -> None:
+    """Ctrl-C (the context shut down) during step_wait is a shutdown, not an observation timeout."""
+    with ros_graph() as (context, executor):
+        fake = FakeSimulator(add_node(context, executor, names.SIM_NODE_NAME, "/shutdown"))
+        env = RosEnv(add_node(context, executor, "agent_probe", "/shutdown"),
+                     RosEnvConfig(observation_timeout=60.0, service_timeout=10.0))
+        assert wait_until(fake.connected)
+        env.reset(options={"arena_seed": 0, "arena_index": 0})
+        fake.mode = "silent"  # nothing ever comes back
+        timer = threading.Timer(0.3, lambda: rclpy.shutdown(context=context))
+        timer.start()
+        try:
+            env.step_async(0)
+            with pytest.raises(ExternalShutdownException):
+                env.step_wait()
+            with pytest.raises(ExternalShutdownException):
+                env.step_async(0)  # publishing on a shut-down context: not an RCLError "failure"
+        finally:
+            timer.join()
+        assert env.counters["observation_timeouts"] == 0
+
+
 # --- (4) Ctrl-C at the launcher ------------------------------------------------------------------
 def test_launcher_forwards_sigint_and_leaves_a_loadable_checkpoint(tmp_path: Path) -> None:
     out = tmp_path / "run"
     args = [sys.executable, str(LAUNCHER), "train", "--output-dir", str(out), "-p", "episodes:=1000",
             "-p", "max_steps:=20", "-p", "learning_starts:=10"]
-    process = subprocess.Popen(args, env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    process = subprocess.Popen(args, env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               cwd=tmp_path)
     lines: list[str] = []
     first_episode = threading.Event()
 
@@ -406,11 +428,12 @@ print(json.dumps({"declared": {n: p.value for n, p in node._parameters.items()},
 """
 
 
-def agent_parameters(*ros_args: str) -> tuple[dict, set[str]]:
+def agent_parameters(cwd: Path, *ros_args: str) -> tuple[dict, set[str]]:
     """AgentNode's declared parameters and their values, and what every rclpy node declares anyway."""
     env = child_env(PYTHONPATH=os.pathsep.join(str(p) for p in SOURCES))
     args = [sys.executable, "-c", PARAMETER_PROBE] + (["--ros-args", *ros_args] if ros_args else [])
-    done = subprocess.run(args, env=env, capture_output=True, text=True, timeout=90)
+    # cwd: the node may create its run/bag folders relative to it.
+    done = subprocess.run(args, env=env, capture_output=True, text=True, timeout=90, cwd=cwd)
     assert done.returncode == 0, done.stderr[-4000:]
     result = json.loads(done.stdout.strip().splitlines()[-1])
     return result["declared"], set(result["framework"])
@@ -484,7 +507,7 @@ def test_launch_xml_names_real_executables_and_declared_parameters(tmp_path: Pat
         agent_args = ["--params-file", str(files[names.AGENT_NODE_NAME])]
         for param, value in overrides[names.AGENT_NODE_NAME].items():
             agent_args += ["-p", f"{param}:={value}"]
-        agent_declared, framework = agent_parameters(*agent_args)
+        agent_declared, framework = agent_parameters(tmp_path, *agent_args)
         with ros_graph() as (context, executor):
             sim_declared = sim_parameters(add_node(context, executor, "parameter_probe"))
         assert sim.poll() is None, tail(tmp_path / "sim.log")

@@ -167,8 +167,6 @@ def test_documented_distances_per_control_period() -> None:
     assert math.degrees(angular * CONTROL_PERIOD) == pytest.approx(35.0, abs=1.0)
 
 
-@pytest.mark.xfail(strict=True, reason="task.py documents 17 deg per turn on the spot, but (-Q, +Q) wheels "
-                   "turn r*2Q/axle*0.5 s = 34.6 deg (the sim measures ~34 deg): comment or table is off by 2x")
-def test_turn_on_the_spot_is_17_degrees_as_documented() -> None:
+def test_turn_on_the_spot_is_35_degrees_as_documented() -> None:
     _, angular = wheels_to_twist(by_name()["turn_left"])
-    assert math.degrees(angular * CONTROL_PERIOD) == pytest.approx(17.0, abs=1.0)
+    assert math.degrees(angular * CONTROL_PERIOD) == pytest.approx(34.6, abs=0.5)

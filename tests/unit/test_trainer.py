@@ -37,10 +37,10 @@ def train_run(output_dir: Path, episodes: int = EPISODES) -> RunConfig:
 class StepLog(NoHooks):
     def __init__(self) -> None:
         self.steps: list[StepRecord] = []
-        self.starts: list[tuple[str, int, dict]] = []
+        self.starts: list[tuple[str, int]] = []
 
-    def on_episode_start(self, mode: str, episode: int, info: dict[str, Any]) -> None:
-        self.starts.append((mode, episode, info))
+    def on_episode_start(self, mode: str, episode: int, *_info: Any) -> None:
+        self.starts.append((mode, episode))
 
     def on_step(self, record: StepRecord) -> None:
         self.steps.append(record)
@@ -142,7 +142,7 @@ def test_step_records_and_returns_add_up(trained: dict[str, Any]) -> None:
         assert steps[-1].distance == record.final_distance
     stamps = [s.stamp_ns for s in hooks.steps]
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)  # sim time, monotonic
-    assert all("stamp_ns" in info for _, _, info in hooks.starts)  # what agent_node stamps records with
+    assert hooks.starts == [("train", e) for e in range(EPISODES)]
 
 
 def test_one_log_line_per_episode(trained: dict[str, Any]) -> None:

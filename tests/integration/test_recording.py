@@ -1,0 +1,116 @@
+"""Recording through the real graph: sim_node + agent_node processes write a rosbag2 bag that an
+independent reader decodes in full, whose bag_report numbers equal the run's own training log,
+and whose finished episodes survive a SIGKILL of the agent."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+pytestmark = pytest.mark.ros
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+RECORDED = {"/image_raw", "/odom", "/victim_pose", "/cmd_vel", "/arena_markers", "/agent/step", "/agent/episode"}
+
+
+def launch(mode: str, out: Path, bag: Path, *params: str) -> subprocess.Popen:
+    args = [sys.executable, str(ROOT / "launch_scripts" / "sar_launch.py"), mode, "--output-dir", str(out),
+            "-p", f"bag_dir:={bag}"]
+    for param in params:
+        args += ["-p", param]
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+
+
+@pytest.fixture(scope="module")
+def recorded_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("recorded")
+    out, bag = root / "run", root / "bag"
+    process = launch("train", out, bag, "episodes:=3", "episodes_per_part:=2", "max_steps:=40",
+                     "learning_starts:=20", "record:=all")
+    output, _ = process.communicate(timeout=240)
+    assert process.returncode == 0, output
+    return out, bag
+
+
+def test_rosbags_decodes_every_message_of_every_topic(recorded_run: tuple[Path, Path]) -> None:
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    _, bag = recorded_run
+    metadata = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert metadata["storage_identifier"] == "mcap" and len(metadata["relative_file_paths"]) == 3
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    counts: dict[str, int] = {}
+    with Reader(bag) as reader:
+        for connection, _, raw in reader.messages():
+            typestore.deserialize_cdr(raw, connection.msgtype)
+            counts[connection.topic] = counts.get(connection.topic, 0) + 1
+    assert RECORDED <= set(counts), counts
+    # Lockstep: one image, odom and victim pose per step plus one at each reset; 3 agent/episode.
+    steps = sum(int(row["steps"]) for row in csv.DictReader((recorded_run[0] / "episodes.csv").open()))
+    assert counts["/image_raw"] == counts["/odom"] == counts["/victim_pose"] == steps + 3
+    assert counts["/cmd_vel"] == counts["/agent/step"] == steps
+    assert counts["/agent/episode"] == 3
+
+
+def test_bag_report_numbers_equal_the_training_log(recorded_run: tuple[Path, Path], tmp_path: Path) -> None:
+    out, bag = recorded_run
+    result = subprocess.run([str(BIN / "bag_report"), str(bag), "--episodes-per-part", "2", "--out",
+                             str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    log = list(csv.DictReader((out / "episodes.csv").open()))
+    training = json.loads((out / "episodes_summary.json").read_text())["table1"]
+    table1 = summary["table1"]
+    assert len(table1) == len(training) == 2
+    for from_bag, from_log in zip(table1, training):
+        assert from_bag["episodes"] == from_log["episodes"]
+        assert from_bag["success_rate"] == pytest.approx(from_log["success_rate"])
+    episodes = [e for e in summary["episodes"] if e["mode"] == "train"]
+    assert [e["steps"] for e in episodes] == [int(row["steps"]) for row in log]
+    assert [bool(e["success"]) for e in episodes] == [row["success"] == "True" for row in log]
+    for figure in ("finishing_steps.png", "epsilon.png", "trajectories.png", "camera_strip.png"):
+        assert (tmp_path / figure).stat().st_size > 1000
+
+
+def test_sigkill_of_the_agent_keeps_finished_episodes(tmp_path: Path) -> None:
+    from sar_agent.bag.reader import read_all
+
+    out, bag = tmp_path / "run", tmp_path / "bag"
+    process = launch("train", out, bag, "episodes:=50", "max_steps:=60", "learning_starts:=20", "record:=all")
+    try:
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline:
+            metadata = bag / "metadata.yaml"
+            if metadata.exists() and len(yaml.safe_load(metadata.read_text())
+                                         ["rosbag2_bagfile_information"]["relative_file_paths"]) >= 2:
+                break
+            time.sleep(0.2)
+        else:
+            pytest.fail("the agent did not finish two episodes in time")
+        time.sleep(0.3)  # into the third episode
+        agent = subprocess.run(["pgrep", "-f", f"agent_node.*{out}"], capture_output=True, text=True)
+        for pid in agent.stdout.split():
+            os.kill(int(pid), signal.SIGKILL)
+        process.wait(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            process.wait(timeout=30)
+    files = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["files"]
+    assert len(files) >= 2
+    messages, report = read_all(bag)
+    finished = [m for m in messages if m.file in {f["path"] for f in files}]
+    listed = sum(f["message_count"] for f in files)
+    assert len(finished) == listed  # every finished episode reads back in full
+    episodes = [m for m in messages if m.topic == "/agent/episode"]
+    assert len(episodes) >= 2
