@@ -109,8 +109,7 @@ class AgentNode(Node):
                                      "epsilon_decay_episodes": int(per_part_) // 2}
         if int(learning_starts) >= 0:
             overrides["learning_starts"] = int(learning_starts)
-        stem = "train" if run.mode == "train" else f"{run.mode}_{run.eval_episodes}"
-        self.bag_folder = Path(bag_dir) if bag_dir else Path("bags") / run.output_dir.name / stem
+        self.bag_folder = Path(bag_dir) if bag_dir else Path("bags") / run.output_dir.name / run.run_stem
         return run, env, overrides
 
     # --- hooks: live state for plots and recorders -------------------------------------------

@@ -48,6 +48,10 @@ class DQNConfig:
 
     preset: str
     image_shape: tuple[int, int, int] = (39, 52, 3)  # H, W, C of the uint8 camera image
+    # Camera frames the network sees at once, stacked along channels (1 = the paper's single frame).
+    # Two frames show whether the robot moves at all: a single frame of a wall looks the same
+    # whether the robot drives along it or is stuck against it.
+    frame_stack: int = 1
     num_actions: int = 5
     gamma: float = 0.99
     learning_rate: float
@@ -77,6 +81,12 @@ class DQNConfig:
         if problems:
             raise ValueError("invalid DQNConfig: " + "; ".join(problems))
 
+    @property
+    def observation_shape(self) -> tuple[int, int, int]:
+        """What the network and the replay buffer hold: frame_stack frames along channels."""
+        height, width, channels = self.image_shape
+        return height, width, channels * self.frame_stack
+
     def describe(self) -> str:
         """One ``name = value`` line per field, for the start-of-run log."""
         return "\n".join(f"{f.name} = {getattr(self, f.name)!r}" for f in dataclasses.fields(self))
@@ -94,6 +104,8 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
             problems.append(message)
 
     check(isinstance(cfg.preset, str) and cfg.preset != "", f"preset must be a non-empty string, got {cfg.preset!r}")
+    check(isinstance(cfg.frame_stack, int) and 1 <= cfg.frame_stack <= 8,
+          f"frame_stack must be an int in [1, 8], got {cfg.frame_stack!r}")
     shape = cfg.image_shape
     check(
         isinstance(shape, tuple) and len(shape) == 3 and all(isinstance(s, int) for s in shape),
@@ -169,6 +181,19 @@ PRESETS: dict[str, dict[str, Any]] = {
         loss="huber",
         max_grad_norm=10.0,
         reward_scale=0.1,
+    ),
+    # `strong` on two stacked frames: a greedy single-frame policy repeats itself when the view
+    # does not change (stuck against a box); motion between frames tells it apart.
+    "strong_stacked": dict(
+        learning_rate=2.5e-4,
+        adam_eps=1.5e-4,
+        double_q=True,
+        dueling=True,
+        n_step=3,
+        loss="huber",
+        max_grad_norm=10.0,
+        reward_scale=0.1,
+        frame_stack=2,
     ),
 }
 
@@ -281,13 +306,13 @@ class DQNLearner:
         self.cfg = cfg
         torch.set_num_threads(cfg.torch_threads)
         torch.manual_seed(cfg.seed)
-        self.online = QNetwork(cfg.image_shape, cfg.num_actions, cfg.dueling)
+        self.online = QNetwork(cfg.observation_shape, cfg.num_actions, cfg.dueling)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.learning_rate, eps=cfg.adam_eps)
         act_seed, replay_seed = np.random.SeedSequence(cfg.seed).spawn(2)
         self.act_rng = np.random.default_rng(act_seed)
-        self.replay = ReplayBuffer(cfg.buffer_size, cfg.image_shape, replay_seed)
+        self.replay = ReplayBuffer(cfg.buffer_size, cfg.observation_shape, replay_seed)
         self.pending: deque[PendingStep] = deque()
         self.last_next_obs: np.ndarray | None = None
         self.env_steps = 0
@@ -487,7 +512,7 @@ class DQNLearner:
         self.last_next_obs = None if last is None else last.numpy().copy()
 
     def _check_obs(self, obs: np.ndarray, name: str) -> None:
-        if obs.shape != self.cfg.image_shape or obs.dtype != np.uint8:
+        if obs.shape != self.cfg.observation_shape or obs.dtype != np.uint8:
             raise ValueError(
-                f"{name} must be uint8 with shape {self.cfg.image_shape}, got {obs.dtype} {obs.shape}"
+                f"{name} must be uint8 with shape {self.cfg.observation_shape}, got {obs.dtype} {obs.shape}"
             )

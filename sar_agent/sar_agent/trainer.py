@@ -11,6 +11,7 @@ import json
 import math
 import os
 import time
+from collections import deque
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable, Protocol
@@ -56,10 +57,37 @@ class RunConfig:
         return self.episodes if self.mode == TRAIN else self.eval_episodes
 
     @property
+    def run_stem(self) -> str:
+        """Names this invocation's logs and bag: train, eval_40, eval_40_eps0.05, random_40."""
+        if self.mode == TRAIN:
+            return TRAIN
+        stem = f"{self.mode}_{self.eval_episodes}"
+        return f"{stem}_eps{self.eval_epsilon:g}" if self.mode == EVAL and self.eval_epsilon > 0 else stem
+
+    @property
     def arena_seed(self) -> int:
         if self.mode == TRAIN:
             return self.seed
         return self.eval_seed if self.eval_seed >= 0 else self.seed + EVAL_SEED_OFFSET
+
+
+class FrameStack:
+    """The last k camera frames along channels; an episode starts with k copies of its first frame."""
+
+    def __init__(self, k: int) -> None:
+        self._frames: deque[np.ndarray] = deque(maxlen=k)
+
+    def reset(self, frame: np.ndarray) -> np.ndarray:
+        self._frames.clear()
+        self._frames.extend([frame] * self._frames.maxlen)
+        return self.observation()
+
+    def push(self, frame: np.ndarray) -> np.ndarray:
+        self._frames.append(frame)
+        return self.observation()
+
+    def observation(self) -> np.ndarray:
+        return self._frames[0] if self._frames.maxlen == 1 else np.concatenate(self._frames, axis=2)
 
 
 @dataclass
@@ -237,6 +265,8 @@ class Runner:
         options = {"arena_seed": self.run.arena_seed, "arena_index": episode, "max_steps": self.run.step_limit}
         self.hooks.on_episode_start(mode, episode)  # first, so a recorder sees the reset too
         obs, info = self.env.reset(options=options)
+        frames = FrameStack(self.learner.cfg.frame_stack if self.learner else 1)
+        obs = frames.reset(obs)
         started, losses = time.perf_counter(), []
         episode_return, steps, success, timed_out = 0.0, 0, False, False
         distance = float(info.get("distance", math.nan))
@@ -246,6 +276,7 @@ class Runner:
             # Learn while the simulator (another process, under ROS) moves the robot.
             loss = self.learner.train_step_if_due() if training else None
             next_obs, reward, terminated, truncated, info = self.env.step_wait()
+            next_obs = frames.push(next_obs)
             if info.get("timeout"):
                 timed_out = True
                 if training:
@@ -284,8 +315,8 @@ class Runner:
 
     @property
     def log_stem(self) -> str:
-        """train -> episodes; eval with 40 episodes -> eval_40; random -> random_40."""
-        return "episodes" if self.run.mode == TRAIN else f"{self.run.mode}_{self.run.eval_episodes}"
+        """train -> episodes; eval with 40 episodes -> eval_40 (eval_40_eps0.05 when not greedy)."""
+        return "episodes" if self.run.mode == TRAIN else self.run.run_stem
 
     def write_summary(self, wall_time: float) -> dict[str, Any]:
         """The run's tables as JSON next to its CSV log (what README tables are made from)."""

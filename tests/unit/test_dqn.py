@@ -193,13 +193,13 @@ def test_one_step_with_reward_scale() -> None:
 
 
 # ---------------------------------------------------------------- learning
-def fixed_batch(size: int = 32, num_actions: int = 5) -> ReplayBatch:
+def fixed_batch(size: int = 32, num_actions: int = 5, shape: tuple[int, int, int] = SMALL_SHAPE) -> ReplayBatch:
     rng = np.random.default_rng(0)
     return ReplayBatch(
-        observations=torch.from_numpy(rng.integers(0, 256, (size, *SMALL_SHAPE), dtype=np.uint8)),
+        observations=torch.from_numpy(rng.integers(0, 256, (size, *shape), dtype=np.uint8)),
         actions=torch.from_numpy(rng.integers(0, num_actions, size)),
         rewards=torch.from_numpy(rng.uniform(-1, 1, size).astype(np.float32)),
-        next_observations=torch.from_numpy(rng.integers(0, 256, (size, *SMALL_SHAPE), dtype=np.uint8)),
+        next_observations=torch.from_numpy(rng.integers(0, 256, (size, *shape), dtype=np.uint8)),
         discounts=torch.from_numpy(rng.choice([0.0, 0.99], size).astype(np.float32)),
     )
 
@@ -207,7 +207,7 @@ def fixed_batch(size: int = 32, num_actions: int = 5) -> ReplayBatch:
 @pytest.mark.parametrize("preset", sorted(PRESETS))
 def test_loss_falls_on_a_fixed_batch(preset: str) -> None:
     learner = DQNLearner(small_config(preset, learning_rate=1e-3))
-    batch = fixed_batch()
+    batch = fixed_batch(shape=learner.cfg.observation_shape)  # stacked presets see k frames
     losses = [learner.train_step(batch) for _ in range(100)]
     assert losses[-1] < 0.2 * losses[0]
     assert learner.gradient_steps == 100
@@ -229,7 +229,7 @@ def test_td_targets_double_q_hand_case() -> None:
 @pytest.mark.parametrize("preset", sorted(PRESETS))
 def test_train_step_loss_matches_hand_computed_target(preset: str) -> None:
     learner = DQNLearner(small_config(preset))
-    batch = fixed_batch(8)
+    batch = fixed_batch(8, shape=learner.cfg.observation_shape)
     with torch.no_grad():
         learner.sync_target()
         for p in learner.target.parameters():  # make online and target disagree

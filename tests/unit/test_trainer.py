@@ -358,3 +358,23 @@ def test_summaries_are_the_papers_tables() -> None:
     empty = summarize([])
     assert empty["episodes"] == 0 and math.isnan(empty["success_rate"])
     assert math.isnan(summarize([record(0, 10, False)])["minimum_steps"])
+
+
+def test_frame_stack_keeps_the_last_frames_along_channels() -> None:
+    from sar_agent.trainer import FrameStack
+
+    first, second, third = (np.full((2, 3, 3), value, np.uint8) for value in (1, 2, 3))
+    stack = FrameStack(2)
+    assert stack.reset(first).tolist() == np.concatenate([first, first], axis=2).tolist()
+    assert stack.push(second).tolist() == np.concatenate([first, second], axis=2).tolist()
+    assert stack.push(third).tolist() == np.concatenate([second, third], axis=2).tolist()
+    assert FrameStack(1).reset(first) is first  # single frame: the paper's input, no copy
+
+
+def test_stacked_preset_trains_and_evaluates_on_directenv(tmp_path: Path) -> None:
+    config = make_config("strong_stacked", learning_starts=20, buffer_size=200, batch_size=8,
+                         episodes_per_part=4, epsilon_decay_episodes=2)
+    Runner(DirectEnv(), RunConfig(episodes=2, episodes_per_part=4, max_steps=25, output_dir=tmp_path),
+           config, log=lambda _line: None).execute()
+    assert Runner(DirectEnv(), RunConfig(mode="eval", eval_episodes=1, max_steps=10, output_dir=tmp_path),
+                  config, log=lambda _line: None).execute()[0].steps == 10

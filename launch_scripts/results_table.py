@@ -1,0 +1,78 @@
+#!/usr/bin/env python3
+"""The README's results table from the JSON summaries the agent writes, next to the paper's.
+
+    .venv/bin/python launch_scripts/results_table.py runs/paper runs/strong
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+PAPER = ("Abdeh et al. 2021 (Webots, i5-3230M)", "56%", "242.44", "21", "21 h 7 min")
+PAPER_RANDOM = ("Abdeh et al. 2021, random agent", "0%", "400 (limit)", "400 (limit)", "-")
+# The paper's Table 1: success rate and minimum steps per training part.
+PAPER_TABLE1 = ((24, 42), (40, 38), (46, 65), (52, 45), (60, 50), (50, 68), (64, 65), (46, 59))
+
+
+def load(path: Path) -> dict | None:
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def row(name: str, table2: dict, wall: str) -> tuple[str, ...]:
+    minimum = table2["minimum_steps"]
+    return (name, f"{table2['success_rate']:.0%}", f"{table2['average_steps']:.2f}",
+            "-" if minimum is None or (isinstance(minimum, float) and math.isnan(minimum)) else f"{minimum:.0f}",
+            wall)
+
+
+def minutes(seconds: float) -> str:
+    return f"{seconds / 60:.1f} min"
+
+
+def main(argv: list[str]) -> int:
+    rows = [PAPER]
+    random_row = None
+    for run in map(Path, argv):
+        train = load(run / "episodes_summary.json")
+        wall_file = run / "train_wall_time.txt"
+        wall = wall_file.read_text().split(":")[-1].strip() if wall_file.exists() else ""
+        wall = minutes(float(wall.split()[0])) + " (ROS graph)" if wall else (
+            minutes(train["wall_time_s"]) if train else "?")
+        preset = train["preset"] if train else run.name
+        for suffix, policy in (("", "greedy"), ("_eps0.05", "epsilon 0.05")):
+            for episodes in (40, 100):
+                summary = load(run / f"eval_{episodes}{suffix}_summary.json")
+                if summary:
+                    rows.append(row(f"sar `{preset}`, {policy}, {episodes} held-out arenas", summary["table2"],
+                                    wall))
+        summary = load(run / "random_40_summary.json")
+        if summary and random_row is None:
+            random_row = row("sar random agent, 40 held-out arenas", summary["table2"], "-")
+    rows.append(PAPER_RANDOM)
+    if random_row:
+        rows.append(random_row)
+    print("| agent | success rate | average steps | minimum steps | training wall time |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print("| " + " | ".join(r) + " |")
+    for run in map(Path, argv):
+        train = load(run / "episodes_summary.json")
+        if not train:
+            continue
+        print(f"\nTable 1, `{train['preset']}` (training, per part of 50 episodes):\n")
+        print("| part | episodes | success rate | minimum steps | paper: success rate | paper: minimum steps |")
+        print("|---|---|---|---|---|---|")
+        for index, part in enumerate(train["table1"]):
+            paper = PAPER_TABLE1[index] if index < len(PAPER_TABLE1) else ("-", "-")
+            minimum = part["minimum_steps"]
+            shown = "-" if isinstance(minimum, float) and math.isnan(minimum) else f"{minimum:.0f}"
+            print(f"| {part['first_episode']}-{part['first_episode'] + 49} | {part['episodes']} | "
+                  f"{part['success_rate']:.0%} | {shown} | {paper[0]}% | {paper[1]} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
