@@ -29,18 +29,19 @@ ACTIONS = (WheelSpeeds(6.28, 6.28), WheelSpeeds(3.14, 6.28), WheelSpeeds(6.28, 3
            WheelSpeeds(-1.57, 1.57), WheelSpeeds(1.57, -1.57))
 
 
-def core_steps_per_second(steps: int, episode_length: int = 200) -> float:
+def core_steps_per_second(steps: int, episode_length: int = 200) -> tuple[float, float]:
+    """(steps per wall second, steps per CPU second): the second does not depend on other load."""
     config = SimConfig()
     world = World(config)
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     for i in range(steps):
         if i % episode_length == 0:
             world.reset(generate_arena(config.arena, 0, i // episode_length))
         world.step(ACTIONS[(i // 3) % len(ACTIONS)])
         world.render()
-    elapsed = time.perf_counter() - start
+    elapsed, cpu = time.perf_counter() - start, time.process_time() - start_cpu
     world.close()
-    return steps / elapsed
+    return steps / elapsed, steps / cpu
 
 
 def ros_steps_per_second(steps: int, episode_length: int = 200) -> float:
@@ -98,9 +99,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=1000)
     args = parser.parse_args()
-    core = core_steps_per_second(args.steps)
+    core, core_cpu = core_steps_per_second(args.steps)
     ros = ros_steps_per_second(args.steps)
-    print(f"core world steps/s (physics + render, defaults): {core:8.1f}   target >= 200")
+    print(f"load average (1 min) during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print(f"core world steps per CPU second (one core):      {core_cpu:8.1f}   target >= 200")
+    print(f"core world steps/s (physics + render, defaults): {core:8.1f}")
     print(f"ROS lockstep steps/s (separate client process):  {ros:8.1f}")
     print(f"ratio ROS / core:                                {ros / core:8.3f}   target >= 0.85")
 

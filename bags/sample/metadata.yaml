@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 121500000000
+    nanoseconds: 234000000000
   starting_time:
     nanoseconds_since_epoch: 1000000000
-  message_count: 1220
+  message_count: 2755
   topics_with_message_count:
   - topic_metadata:
       name: /image_raw
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
-    message_count: 244
+    message_count: 551
   - topic_metadata:
       name: /odom
       type: nav_msgs/msg/Odometry
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-    message_count: 244
+    message_count: 551
   - topic_metadata:
       name: /victim_pose
       type: geometry_msgs/msg/PoseStamped
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-    message_count: 244
+    message_count: 551
   - topic_metadata:
       name: /arena_markers
       type: visualization_msgs/msg/MarkerArray
@@ -94,7 +94,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
-    message_count: 4
+    message_count: 6
   - topic_metadata:
       name: /cmd_vel
       type: geometry_msgs/msg/Twist
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a
-    message_count: 240
+    message_count: 545
   - topic_metadata:
       name: /wheel_velocities
       type: std_msgs/msg/Float64MultiArray
@@ -160,7 +160,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 240
+    message_count: 545
   - topic_metadata:
       name: /agent/episode
       type: diagnostic_msgs/msg/DiagnosticArray
@@ -182,7 +182,7 @@ rosbag2_bagfile_information:
           nsec: 854775807
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 4
+    message_count: 6
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -190,32 +190,47 @@ rosbag2_bagfile_information:
   - sample_1.mcap
   - sample_2.mcap
   - sample_3.mcap
+  - sample_4.mcap
+  - sample_5.mcap
   files:
   - path: sample_0.mcap
     starting_time:
       nanoseconds_since_epoch: 1000000000
     duration:
-      nanoseconds: 30000000000
-    message_count: 305
+      nanoseconds: 20000000000
+    message_count: 205
   - path: sample_1.mcap
     starting_time:
-      nanoseconds_since_epoch: 31500000000
+      nanoseconds_since_epoch: 21500000000
     duration:
-      nanoseconds: 30000000000
-    message_count: 305
+      nanoseconds: 20000000000
+    message_count: 205
   - path: sample_2.mcap
     starting_time:
-      nanoseconds_since_epoch: 62000000000
+      nanoseconds_since_epoch: 1000000000
     duration:
-      nanoseconds: 30000000000
-    message_count: 305
+      nanoseconds: 75000000000
+    message_count: 755
   - path: sample_3.mcap
     starting_time:
-      nanoseconds_since_epoch: 92500000000
+      nanoseconds_since_epoch: 76500000000
     duration:
-      nanoseconds: 30000000000
-    message_count: 305
+      nanoseconds: 75000000000
+    message_count: 755
+  - path: sample_4.mcap
+    starting_time:
+      nanoseconds_since_epoch: 152000000000
+    duration:
+      nanoseconds: 47000000000
+    message_count: 475
+  - path: sample_5.mcap
+    starting_time:
+      nanoseconds_since_epoch: 199500000000
+    duration:
+      nanoseconds: 35500000000
+    message_count: 360
   custom_data:
     sar.file_labels: '{"sample_0.mcap": "train 0", "sample_1.mcap": "train 1", "sample_2.mcap":
-      "train 2", "sample_3.mcap": "train 3"}'
+      "eval 0", "sample_3.mcap": "eval 1", "sample_4.mcap": "eval 2", "sample_5.mcap":
+      "eval 3"}'
   ros_distro: jazzy
