@@ -80,8 +80,11 @@ class AgentNode(Node):
                                                   "m, success radius", **_float(0.05, 1.0)))
         learning_starts = self._declare("learning_starts", -1, "env steps before learning; -1 = preset",
                                         **_int(-1, 10_000_000))
-        record = self._declare("record", "light", "all | light (frames every frames_every-th training "
-                               "episode and all evaluation) | eval_only | off")
+        # Dynamically typed: `-p record:=off` arrives as YAML boolean false.
+        record = self.declare_parameter("record", "light", ParameterDescriptor(
+            description="all | light (frames every frames_every-th training episode and all evaluation) | "
+                        "eval_only | off", read_only=True, dynamic_typing=True)).value
+        record = "off" if record is False else str(record)
         frames_every = self._declare("frames_every", 25, "camera frames on every Nth training episode",
                                      **_int(1, 1_000_000))
         bag_dir = self._declare("bag_dir", "", "bag folder; '' = bags/<run name>/<train|eval_N|random_N>")
