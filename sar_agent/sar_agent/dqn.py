@@ -182,20 +182,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         max_grad_norm=10.0,
         reward_scale=0.1,
     ),
-    # `strong` on two stacked frames: a greedy single-frame policy repeats itself when the view
-    # does not change (stuck against a box); motion between frames tells it apart.
-    "strong_stacked": dict(
-        learning_rate=2.5e-4,
-        adam_eps=1.5e-4,
-        double_q=True,
-        dueling=True,
-        n_step=3,
-        loss="huber",
-        max_grad_norm=10.0,
-        reward_scale=0.1,
-        frame_stack=2,
-    ),
 }
+# `strong` on two stacked frames: a greedy single-frame policy repeats itself when the view does
+# not change (stuck against a box); motion between frames tells it apart.
+PRESETS["strong_stacked"] = {**PRESETS["strong"], "frame_stack": 2}
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:

@@ -114,3 +114,12 @@ def test_sigkill_of_the_agent_keeps_finished_episodes(tmp_path: Path) -> None:
     assert len(finished) == listed  # every finished episode reads back in full
     episodes = [m for m in messages if m.topic == "/agent/episode"]
     assert len(episodes) >= 2
+
+
+def test_record_off_on_the_command_line_records_nothing(tmp_path: Path) -> None:
+    # `-p record:=off` reaches the node as YAML boolean false; it must mean "off", not crash.
+    result = subprocess.run([str(BIN / "agent_node"), "--ros-args", "-p", "record:=off", "-p", "mode:=random",
+                             "-p", "eval_episodes:=0", "-p", f"output_dir:={tmp_path / 'run'}",
+                             "-p", f"bag_dir:={tmp_path / 'bag'}"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert not (tmp_path / "bag").exists()
