@@ -55,9 +55,10 @@ class AgentNode(Node):
         self.env = RosEnv(self, self.env_config, TaskConfig(reach_distance=self.reach_distance),
                           tap=self.recorder.record)
 
-    def _declare(self, name: str, default: Any, description: str, **ranges: Any) -> Any:
+    def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
+        """A read-only parameter; ``descriptor`` adds ranges or dynamic typing."""
         return self.declare_parameter(name, default, ParameterDescriptor(description=description,
-                                                                         read_only=True, **ranges)).value
+                                                                         read_only=True, **descriptor)).value
 
     def _declare_parameters(self) -> tuple[RunConfig, RosEnvConfig, dict[str, Any]]:
         d = RunConfig()
@@ -81,9 +82,8 @@ class AgentNode(Node):
         learning_starts = self._declare("learning_starts", -1, "env steps before learning; -1 = preset",
                                         **_int(-1, 10_000_000))
         # Dynamically typed: `-p record:=off` arrives as YAML boolean false.
-        record = self.declare_parameter("record", "light", ParameterDescriptor(
-            description="all | light (frames every frames_every-th training episode and all evaluation) | "
-                        "eval_only | off", read_only=True, dynamic_typing=True)).value
+        record = self._declare("record", "light", "all | light (frames every frames_every-th training "
+                               "episode and all evaluation) | eval_only | off", dynamic_typing=True)
         record = "off" if record is False else str(record)
         frames_every = self._declare("frames_every", 25, "camera frames on every Nth training episode",
                                      **_int(1, 1_000_000))
