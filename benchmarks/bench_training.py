@@ -4,15 +4,18 @@
   2. the real AgentNode (RosEnv over a sim_node process), recording off;
   3. the same with the default recording (record:=light) and with everything (record:=all).
 
-Prints env steps/s of each and the ratios the targets are stated in.
+Prints env steps/s of each and the ratios the targets are stated in. The four run in turn, in
+rounds, on the same arenas, so that a slow patch of this shared machine hits all of them: the
+ratios printed are medians of the per-round ratios.
 
-    .venv/bin/python benchmarks/bench_training.py [--preset paper] [--episodes 3] [--max-steps 400]
+    .venv/bin/python benchmarks/bench_training.py [--preset strong] [--episodes 2] [--max-steps 300] [--rounds 3]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -59,34 +62,48 @@ def through_ros(preset: str, episodes: int, max_steps: int, record: str, out: Pa
         rclpy.shutdown()
 
 
+MODES = ("off", "light", "all")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--preset", default="paper")
-    parser.add_argument("--episodes", type=int, default=3)
-    parser.add_argument("--max-steps", type=int, default=400)
+    parser.add_argument("--preset", default="strong")
+    parser.add_argument("--episodes", type=int, default=2)
+    parser.add_argument("--max-steps", type=int, default=300)
+    parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
+    rates: dict[str, list[float]] = {"direct": [], **{mode: [] for mode in MODES}}
+    sizes: dict[str, int] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        root = Path(tmp)
-        direct = measure(DirectEnv(), args.preset, args.episodes, args.max_steps, root / "direct")
         sim = subprocess.Popen([str(Path(sys.executable).parent / "sim_node")], stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL)
         try:
-            ros = {mode: through_ros(args.preset, args.episodes, args.max_steps, mode, root / mode)
-                   for mode in ("off", "light", "all")}
+            for round_index in range(args.rounds):
+                root = Path(tmp) / f"round{round_index}"
+                rates["direct"].append(measure(DirectEnv(), args.preset, args.episodes, args.max_steps,
+                                               root / "direct"))
+                for mode in MODES:
+                    rates[mode].append(through_ros(args.preset, args.episodes, args.max_steps, mode, root / mode))
+                    sizes[mode] = sum(f.stat().st_size for f in (root / mode / "bag").glob("*.mcap"))
+                print(f"round {round_index + 1}: " + "  ".join(f"{k} {v[-1]:.1f}" for k, v in rates.items()),
+                      flush=True)
         finally:
             sim.terminate()
             sim.wait(10)
-        sizes = {mode: sum(f.stat().st_size for f in (root / mode / "bag").glob("*.mcap")) for mode in ros}
+
+    def ratio(a: str, b: str) -> float:
+        return statistics.median(x / y for x, y in zip(rates[a], rates[b]))
+
     steps = args.episodes * args.max_steps
-    print(f"preset {args.preset}, {args.episodes} episodes x {args.max_steps} steps, learning from step "
-          f"{LEARNING_STARTS}")
-    print(f"training steps/s, DirectEnv (one process):            {direct:7.1f}")
-    for mode, rate in ros.items():
-        print(f"training steps/s, AgentNode + sim_node, record={mode:5s}: {rate:7.1f}   "
+    print(f"preset {args.preset}, {args.episodes} episodes x {args.max_steps} steps per run, {args.rounds} rounds, "
+          f"learning from step {LEARNING_STARTS}; load average (1 min) {os.getloadavg()[0]:.2f}")
+    print(f"training steps/s, DirectEnv (one process):            {statistics.median(rates['direct']):7.1f}")
+    for mode in MODES:
+        print(f"training steps/s, AgentNode + sim_node, record={mode:5s}: {statistics.median(rates[mode]):7.1f}   "
               f"bag {sizes[mode] / 1e6:6.2f} MB ({sizes[mode] / max(steps, 1) / 1e3:.2f} kB/step)")
-    print(f"ratio ROS (record=off) / direct:      {ros['off'] / direct:6.3f}   target >= 0.8")
-    print(f"ratio record=light / record=off:      {ros['light'] / ros['off']:6.3f}   target >= 0.9")
-    print(f"ratio record=all / record=off:        {ros['all'] / ros['off']:6.3f}")
+    print(f"ratio ROS (record=off) / direct:      {ratio('off', 'direct'):6.3f}   target >= 0.8")
+    print(f"ratio record=light / record=off:      {ratio('light', 'off'):6.3f}   target >= 0.9")
+    print(f"ratio record=all / record=off:        {ratio('all', 'off'):6.3f}")
 
 
 if __name__ == "__main__":

@@ -183,9 +183,13 @@ PRESETS: dict[str, dict[str, Any]] = {
         reward_scale=0.1,
     ),
 }
-# `strong` on two stacked frames: a greedy single-frame policy repeats itself when the view does
-# not change (stuck against a box); motion between frames tells it apart.
+# The learning algorithm of `strong` on fewer frames, kept to reproduce earlier results: a greedy
+# single-frame policy repeats itself when the view does not change (stuck against a box), and
+# motion between frames tells it apart (README, Results: 42.5 % greedy on one frame, 72.5 % on two).
+PRESETS["strong_single"] = {**PRESETS["strong"], "frame_stack": 1}
 PRESETS["strong_stacked"] = {**PRESETS["strong"], "frame_stack": 2}
+# Four frames (2 s of motion at the 0.5 s control period), as Mnih et al. feed their DQN.
+PRESETS["strong"]["frame_stack"] = 4
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:

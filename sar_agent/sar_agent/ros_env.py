@@ -1,7 +1,9 @@
 """``RosEnv``: the rescue task over the simulator's (or a real e-puck's) ROS 2 topics.
 
-Same Gymnasium API as ``DirectEnv``. It owns subscriptions on a node that someone else spins in a
-background thread; its methods block the calling (training) thread only.
+Same Gymnasium API as ``DirectEnv``. Its observation topics are taken by the calling (training)
+thread itself through a ``SubscriptionWaiter`` (no executor turn and no thread hand-off per
+message: see ``sar_msgs_py.waiting``); its service clients and the arena markers need the node
+to be spun by someone else, in a background thread.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from sar_agent.task import ACTIONS, EpisodeTracker, TaskConfig
 from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import MessageError, image_to_array, pose_to_xy_yaw, time_to_nanoseconds, \
     wheel_speeds_to_twist
+from sar_msgs_py.waiting import SubscriptionWaiter, WaiterOnlyGroup
 
 LOCKSTEP, REALTIME = "lockstep", "realtime"
 # Called with every message the env receives or sends, for a recorder: (topic, message, stamp_ns).
@@ -83,7 +86,6 @@ class RosEnv(gym.Env):
         self.counters: Counter[str] = Counter()
         self._tap = tap
         self._arenas = ArenaSequence()
-        self._condition = threading.Condition()
         self._partial: dict[int, _Observation] = {}
         self._latest: _Observation | None = None
         self._tracker: EpisodeTracker | None = None
@@ -96,9 +98,13 @@ class RosEnv(gym.Env):
     # --- interfaces ------------------------------------------------------------------------
     def _create_interfaces(self) -> None:
         node, cfg = self.node, self.config
-        node.create_subscription(Image, names.TOPIC_IMAGE, self._on_image, qos.SENSOR_QOS)
-        node.create_subscription(Odometry, names.TOPIC_ODOM, self._on_odom, qos.SENSOR_QOS)
-        node.create_subscription(PoseStamped, names.TOPIC_VICTIM_POSE, self._on_victim, qos.SENSOR_QOS)
+        group = WaiterOnlyGroup()  # taken in the calling thread by self._waiter, never by an executor
+        observation_subscriptions = [
+            node.create_subscription(Image, names.TOPIC_IMAGE, self._on_image, qos.SENSOR_QOS, callback_group=group),
+            node.create_subscription(Odometry, names.TOPIC_ODOM, self._on_odom, qos.SENSOR_QOS, callback_group=group),
+            node.create_subscription(PoseStamped, names.TOPIC_VICTIM_POSE, self._on_victim, qos.SENSOR_QOS,
+                                     callback_group=group)]
+        self._waiter = SubscriptionWaiter(node.context, observation_subscriptions)
         node.create_subscription(MarkerArray, names.TOPIC_ARENA_MARKERS, self._on_markers, qos.LATCHED_QOS)
         command_type = Twist if cfg.command_topic == names.TOPIC_CMD_VEL else Float64MultiArray
         self._command_pub = node.create_publisher(command_type, cfg.command_topic, qos.COMMAND_QOS)
@@ -111,17 +117,15 @@ class RosEnv(gym.Env):
                                     throttle_duration_sec=2.0)
 
     def _store(self, stamp_ns: int, **fields: Any) -> None:
-        with self._condition:
-            observation = self._partial.setdefault(stamp_ns, _Observation(stamp_ns))
-            for name, value in fields.items():
-                setattr(observation, name, value)
-            if observation.complete() and (self._latest is None or stamp_ns > self._latest.stamp_ns):
-                self._latest = observation
-                # Older partial sets can never complete usefully any more.
-                self._partial = {s: o for s, o in self._partial.items() if s > stamp_ns}
-                self._condition.notify_all()
-            elif len(self._partial) > 64:  # a topic went silent: do not grow without bound
-                self._partial.pop(min(self._partial))
+        observation = self._partial.setdefault(stamp_ns, _Observation(stamp_ns))
+        for name, value in fields.items():
+            setattr(observation, name, value)
+        if observation.complete() and (self._latest is None or stamp_ns > self._latest.stamp_ns):
+            self._latest = observation
+            # Older partial sets can never complete usefully any more.
+            self._partial = {s: o for s, o in self._partial.items() if s > stamp_ns}
+        elif len(self._partial) > 64:  # a topic went silent: do not grow without bound
+            self._partial.pop(min(self._partial))
 
     def _on_image(self, msg: Image) -> None:
         try:
@@ -167,15 +171,18 @@ class RosEnv(gym.Env):
 
     def _wait_for(self, predicate: Callable[[_Observation], bool], timeout: float) -> _Observation | None:
         deadline = time.monotonic() + timeout
-        with self._condition:
-            while True:
+        while True:
+            self._check_running()
+            if self._latest is not None and predicate(self._latest):
+                return self._latest
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            try:
+                self._waiter.spin_once(min(remaining, 0.1))
+            except Exception:  # the rcl wait fails once the context is shut down (Ctrl-C): not a failure
                 self._check_running()
-                if self._latest is not None and predicate(self._latest):
-                    return self._latest
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    return None
-                self._condition.wait(min(remaining, 0.1))
+                raise
 
     def _call(self, client: Any, request: Any, what: str) -> Any:
         if not client.wait_for_service(timeout_sec=self.config.service_timeout):
@@ -232,8 +239,7 @@ class RosEnv(gym.Env):
             command = wheel_speeds_to_twist(wheels)
         else:
             command = Float64MultiArray(data=[wheels.left, wheels.right])
-        with self._condition:
-            latest = self._latest.stamp_ns if self._latest is not None else 0
+        latest = self._latest.stamp_ns if self._latest is not None else 0
         self._awaited_from_ns = latest + int(round(self.config.control_period * 1e9))
         try:
             self._command_pub.publish(command)
@@ -256,8 +262,7 @@ class RosEnv(gym.Env):
             self.counters["observation_timeouts"] += 1
             self.node.get_logger().error(f"no observation within {self.config.observation_timeout} s: "
                                          "episode truncated", throttle_duration_sec=2.0)
-            with self._condition:
-                last = self._latest
+            last = self._latest
             info = self._info(last) if last else {}
             info["timeout"] = True
             empty = np.zeros(self.observation_space.shape, np.uint8)

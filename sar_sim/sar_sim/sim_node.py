@@ -6,6 +6,7 @@ Thin adapter: declares parameters, converts messages and dispatches to ``sar_sim
 from __future__ import annotations
 
 import math
+import time
 from collections import Counter
 from dataclasses import dataclass, replace
 
@@ -13,7 +14,8 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rclpy.callback_groups import CallbackGroup
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -28,6 +30,7 @@ from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import MessageError, array_to_image, twist_to_wheel_speeds, \
     wheel_array_to_speeds
 from sar_msgs_py.epuck import WheelSpeeds
+from sar_msgs_py.waiting import SubscriptionWaiter, WaiterOnlyGroup
 from sar_sim import ros_conversions as convert
 from sar_sim.arena import generate_arena
 from sar_sim.camera import intrinsics
@@ -38,6 +41,10 @@ LOCKSTEP, REALTIME = "lockstep", "realtime"
 STOPPED = WheelSpeeds(0.0, 0.0)
 # Parameters that may change while the node runs; the rest shape the world and are read-only.
 DYNAMIC_PARAMETERS = {"seed", "arena_index"}
+# Lockstep loop: how long one wait blocks (Ctrl-C is polled in between) and how often the executor
+# gets a turn for what the waiter does not watch (the status timer); service requests wake it at once.
+COMMAND_WAIT_SEC = 0.05
+EXECUTOR_TURN_PERIOD_SEC = 0.1
 
 
 @dataclass(frozen=True)
@@ -138,9 +145,13 @@ class SimNode(Node):
         self._markers_pub = self.create_publisher(MarkerArray, names.TOPIC_ARENA_MARKERS, qos.LATCHED_QOS)
         self._clock_pub = self.create_publisher(Clock, names.TOPIC_CLOCK, qos.CLOCK_QOS)
         self._status_pub = self.create_publisher(DiagnosticArray, "sim/status", qos.AGENT_STATE_QOS)
-        self.create_subscription(Twist, names.TOPIC_CMD_VEL, self._on_cmd_vel, qos.COMMAND_QOS)
-        self.create_subscription(Float64MultiArray, names.TOPIC_WHEEL_VELOCITIES, self._on_wheel_velocities,
-                                 qos.COMMAND_QOS)
+        # Lockstep commands are taken by spin_lockstep's waiter, off the executor (see sar_msgs_py.waiting).
+        group: CallbackGroup | None = WaiterOnlyGroup() if self.node_config.mode == LOCKSTEP else None
+        self.command_subscriptions = (
+            self.create_subscription(Twist, names.TOPIC_CMD_VEL, self._on_cmd_vel, qos.COMMAND_QOS,
+                                     callback_group=group),
+            self.create_subscription(Float64MultiArray, names.TOPIC_WHEEL_VELOCITIES, self._on_wheel_velocities,
+                                     qos.COMMAND_QOS, callback_group=group))
         self.create_service(Trigger, names.SERVICE_RESET, self._on_reset)
 
     # --- commands --------------------------------------------------------------------------
@@ -242,12 +253,32 @@ class SimNode(Node):
         super().destroy_node()
 
 
+def spin_lockstep(node: SimNode) -> None:
+    """Commands straight from a wait set (the step's critical path); the rest through an executor turn."""
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    waiter = SubscriptionWaiter(node.context, node.command_subscriptions, node.services)
+    next_executor_turn = 0.0
+    try:
+        while node.context.ok():
+            waiter.spin_once(COMMAND_WAIT_SEC)
+            now = time.monotonic()
+            if waiter.service_ready or now >= next_executor_turn:
+                executor.spin_once(timeout_sec=0.0)
+                next_executor_turn = now + EXECUTOR_TURN_PERIOD_SEC
+    finally:
+        executor.shutdown()
+
+
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args)
     node = None
     try:
         node = SimNode()
-        rclpy.spin(node)
+        if node.node_config.mode == LOCKSTEP:
+            spin_lockstep(node)
+        else:
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:

@@ -38,6 +38,7 @@ def small_config(preset: str, **overrides: Any) -> DQNConfig:
         train_frequency=1,  # the tests count one update per env step
         episodes_per_part=4,
         epsilon_decay_episodes=2,
+        frame_stack=1,  # these tests feed single frames; stacking is tested in test_trainer
     )
     settings.update(overrides)
     return make_config(preset, **settings)

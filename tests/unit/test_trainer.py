@@ -318,7 +318,7 @@ class ReplayLengths(NoHooks):
         self.at_end.append(len(self.runner.learner.replay))
 
 
-@pytest.mark.parametrize("preset", ["paper", "strong"])
+@pytest.mark.parametrize("preset", ["paper", "strong_single", "strong"])
 def test_observation_timeout_truncates_and_is_not_stored(preset: str, tmp_path: Path) -> None:
     env, hooks = TimeoutEnv({0: 7, 2: 0}), ReplayLengths()
     run = RunConfig(episodes=3, episodes_per_part=PER_PART, max_steps=12, output_dir=tmp_path)
@@ -334,7 +334,8 @@ def test_observation_timeout_truncates_and_is_not_stored(preset: str, tmp_path: 
         assert hooks.after_step[6] == hooks.at_end[0]
     replay = runner.learner.replay
     stored = np.concatenate([replay.observations[:len(replay)], replay.next_observations[:len(replay)]])
-    assert not (stored == TimeoutEnv.BROKEN).all(axis=(1, 2, 3)).any()
+    frames = stored.reshape(*stored.shape[:3], -1, 3)  # stacked frames along channels, 3 each
+    assert not (frames == TimeoutEnv.BROKEN[:, :, None, :]).all(axis=(1, 2, 4)).any()
     assert runner.learner.episodes_discarded == 2
     assert runner.learner.env_steps == 19
     with (tmp_path / "episodes.csv").open() as handle:
