@@ -1,6 +1,6 @@
 """Train on DirectEnv with a tiny config, resumably (used by tests/unit/test_resume.py).
 
-    python tests/train_direct_script.py OUTPUT_DIR EPISODES
+    python tests/train_direct_script.py OUTPUT_DIR EPISODES [sync|async]
 
 Prints and flushes one line per step ("step EPISODE STEP") and per finished episode ("episode EPISODE
 done", after its checkpoint is written), so a test can kill it at a known point.
@@ -19,10 +19,11 @@ EPISODES_PER_PART = 4
 MAX_STEPS = 25
 
 
-def tiny_config() -> DQNConfig:
+def tiny_config(update: str = "sync") -> DQNConfig:
     # buffer_size below the run's 200 steps: the ring wraps and journal segments retire.
     return make_config("paper", learning_starts=20, buffer_size=120, batch_size=8, target_update_interval=50,
-                       episodes_per_part=EPISODES_PER_PART, epsilon_decay_episodes=2, torch_threads=1)
+                       episodes_per_part=EPISODES_PER_PART, epsilon_decay_episodes=2, torch_threads=1,
+                       async_update=update == "async")
 
 
 def run_config(output_dir: Path, episodes: int) -> RunConfig:
@@ -40,9 +41,10 @@ class Progress(NoHooks):
 
 def main() -> int:
     output_dir, episodes = Path(sys.argv[1]), int(sys.argv[2])
+    update = sys.argv[3] if len(sys.argv) > 3 else "sync"
     env = DirectEnv()
     try:
-        Runner(env, run_config(output_dir, episodes), tiny_config(), hooks=Progress(),
+        Runner(env, run_config(output_dir, episodes), tiny_config(update), hooks=Progress(),
                log=lambda line: print(line, flush=True)).execute()
     finally:
         env.close()

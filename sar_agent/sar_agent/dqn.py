@@ -21,6 +21,7 @@ import copy
 import dataclasses
 import math
 from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Literal, NamedTuple
 
@@ -74,6 +75,11 @@ class DQNConfig:
     episodes_per_part: int = 50
     epsilon_decay_episodes: int = 25
     torch_threads: int = 1
+    # Run each gradient step in a worker thread while the agent keeps acting (and the simulator
+    # keeps stepping) with the weights of the update before: the policy lags by one update (at most
+    # train_frequency env steps). Updates, batches and their order are those of a synchronous run,
+    # so a run stays deterministic and resumable; only the actions see weights one update older.
+    async_update: bool = False
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -190,6 +196,9 @@ PRESETS["strong_single"] = {**PRESETS["strong"], "frame_stack": 1}
 PRESETS["strong_stacked"] = {**PRESETS["strong"], "frame_stack": 2}
 # Four frames (2 s of motion at the 0.5 s control period), as Mnih et al. feed their DQN.
 PRESETS["strong"]["frame_stack"] = 4
+# Learning overlaps acting and simulating (see DQNConfig.async_update); the variants above keep
+# the synchronous update they were measured with.
+PRESETS["strong"]["async_update"] = True
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:
@@ -303,6 +312,12 @@ class DQNLearner:
         self.online = QNetwork(cfg.observation_shape, cfg.num_actions, cfg.dueling)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
+        # The net act() uses: the online net itself, or (async_update) a copy refreshed when an update lands.
+        self.actor = copy.deepcopy(self.online).requires_grad_(False) if cfg.async_update else self.online
+        # OpenMP's thread count is per thread: the worker sets its own, or it would use every core.
+        self._worker = ThreadPoolExecutor(1, thread_name_prefix="dqn-update", initializer=torch.set_num_threads,
+                                          initargs=(cfg.torch_threads,)) if cfg.async_update else None
+        self._update_in_flight: Future[float] | None = None
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.learning_rate, eps=cfg.adam_eps)
         act_seed, replay_seed = np.random.SeedSequence(cfg.seed).spawn(2)
         self.act_rng = np.random.default_rng(act_seed)
@@ -322,7 +337,7 @@ class DQNLearner:
         self._check_obs(obs, "obs")
         with torch.no_grad():
             # The copy also makes read-only camera buffers acceptable to torch.
-            q_values = self.online(torch.from_numpy(np.array(obs, dtype=np.uint8))[None])[0].numpy()
+            q_values = self.actor(torch.from_numpy(np.array(obs, dtype=np.uint8))[None])[0].numpy()
         if self.act_rng.random() < epsilon:
             action = int(self.act_rng.integers(self.cfg.num_actions))
         else:
@@ -381,16 +396,39 @@ class DQNLearner:
 
     # -------------------------------------------------------------- learning
     def train_step_if_due(self) -> float | None:
-        """One gradient step when due (returns its loss), and the target copy when due."""
-        loss = None
+        """One gradient step when due, and the target copy when due.
+
+        Returns the loss of the update that finished here (with async_update: the one started at
+        the previous call that trained), or None.
+        """
+        losses = []
         if self._train_due():
             self.last_train_env_step = self.env_steps
-            loss = self.train_step(self.replay.sample(self.cfg.batch_size))
+            losses.append(self.settle())  # one update at a time, in order
+            batch = self.replay.sample(self.cfg.batch_size)
+            if self._worker is None:
+                losses.append(self.train_step(batch))
+            else:
+                self._update_in_flight = self._worker.submit(self.train_step, batch)
         # Counted in env steps and independent of training: a copy every
         # target_update_interval env steps, even if some calls were skipped.
         interval = self.cfg.target_update_interval
         if self.env_steps // interval > self.last_target_sync_env_step // interval:
+            losses.append(self.settle())  # the target copies the online net after every update so far
             self.sync_target()
+        landed = [loss for loss in losses if loss is not None]
+        return float(np.mean(landed)) if landed else None
+
+    def settle(self) -> float | None:
+        """Waits for a background update (async_update), then acts with its weights; returns its loss.
+
+        The trainer calls it at every episode end, so checkpoints and resumed runs see the same state.
+        """
+        if self._update_in_flight is None:
+            return None
+        loss = self._update_in_flight.result()
+        self._update_in_flight = None
+        self.actor.load_state_dict(self.online.state_dict())
         return loss
 
     def _train_due(self) -> bool:
@@ -431,6 +469,8 @@ class DQNLearner:
         With include_replay_storage=False the replay storage is left to a ReplayJournal,
         which must have been flushed right before (see ReplayJournal).
         """
+        if self._update_in_flight is not None:
+            raise RuntimeError("state_dict() while an update is running: call settle() first")
         return {
             "format_version": STATE_FORMAT_VERSION,
             "config": self.cfg.to_dict(),
@@ -447,7 +487,6 @@ class DQNLearner:
     def load_state_dict(self, state: dict[str, Any], journal: ReplayJournal | None = None) -> None:
         """Resume from ``state_dict()``; pass the journal if replay storage was not included."""
         self._check_compatible(state)
-        self.online.load_state_dict(state["online"])
         self.target.load_state_dict(state["target"])
         self.optimizer.load_state_dict(state["optimizer"])
         for name, value in state["counters"].items():
@@ -456,6 +495,14 @@ class DQNLearner:
         set_generator_state(self.act_rng, state["act_rng"])
         torch.set_rng_state(state["torch_rng"])
         self._load_replay_state(state["replay"], journal)
+        self.load_online_weights(state["online"])
+
+    def load_online_weights(self, weights: dict[str, torch.Tensor]) -> None:
+        """Online (and acting) weights only: what evaluation needs from a checkpoint."""
+        self.settle()
+        self.online.load_state_dict(weights)
+        if self.actor is not self.online:
+            self.actor.load_state_dict(weights)
 
     def _check_compatible(self, state: dict[str, Any]) -> None:
         if state.get("format_version") != STATE_FORMAT_VERSION:

@@ -14,7 +14,7 @@ import time
 from collections import deque
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any, Callable, Protocol
+from typing import Any, Callable, NamedTuple, Protocol
 
 import numpy as np
 
@@ -101,6 +101,18 @@ class StepRecord:
     q_values: list[float]
     distance: float
     stamp_ns: int
+
+
+class _Transition(NamedTuple):
+    """One step, kept until it is stored (during the next step's simulation)."""
+
+    obs: np.ndarray
+    action: int
+    reward: float
+    next_obs: np.ndarray
+    terminated: bool
+    truncated: bool
+    record: StepRecord
 
 
 @dataclass
@@ -223,7 +235,7 @@ class Runner:
                 raise FileNotFoundError(f"no checkpoint to evaluate at {source}")
             weights = load_checkpoint(source)["learner"]
             self.learner = DQNLearner(config_from_state(weights, self.dqn))
-            self.learner.online.load_state_dict(weights["online"])
+            self.learner.load_online_weights(weights["online"])
             self.log(f"evaluating {source} (preset {self.learner.cfg.preset})")
 
     # --- the loop -------------------------------------------------------------------------
@@ -270,11 +282,19 @@ class Runner:
         started, losses = time.perf_counter(), []
         episode_return, steps, success, timed_out = 0.0, 0, False, False
         distance = float(info.get("distance", math.nan))
+        action, q_values = self._act(obs, epsilon)
+        unfinished: _Transition | None = None
         while True:
-            action, q_values = self._act(obs, epsilon)
             self.env.step_async(action)
-            # Learn while the simulator (another process, under ROS) moves the robot.
+            # While the simulator (another process, under ROS) moves the robot: store the previous
+            # step and learn. Same order of replay writes, updates and RNG draws as storing it
+            # before acting, so results do not depend on it; only the waiting overlaps.
+            if unfinished is not None:
+                self._finish(unfinished, training)
+                unfinished = None
             loss = self.learner.train_step_if_due() if training else None
+            if loss is not None:
+                losses.append(loss)
             next_obs, reward, terminated, truncated, info = self.env.step_wait()
             next_obs = frames.push(next_obs)
             if info.get("timeout"):
@@ -283,23 +303,34 @@ class Runner:
                     self.learner.discard_pending()  # the transition spanning the gap is not stored
                 break
             steps += 1
-            if training:
-                self.learner.observe(obs, action, reward, next_obs, terminated, truncated)
-            if loss is not None:
-                losses.append(loss)
             episode_return += reward
             distance = float(info.get("distance", math.nan))
-            self.hooks.on_step(StepRecord(mode, episode, steps, action, float(reward), epsilon, q_values,
-                                          distance, self._stamp(info)))
-            obs = next_obs
+            transition = _Transition(obs, action, float(reward), next_obs, terminated, truncated,
+                                     StepRecord(mode, episode, steps, action, float(reward), epsilon, q_values,
+                                                distance, self._stamp(info)))
             if terminated or truncated:
+                self._finish(transition, training)
                 success = bool(terminated)
                 break
+            obs = next_obs
+            action, q_values = self._act(obs, epsilon)  # the next command goes out before the bookkeeping
+            unfinished = transition
+        if training:  # a background update (async_update) lands inside its episode, before the checkpoint
+            last_loss = self.learner.settle()
+            if last_loss is not None:
+                losses.append(last_loss)
         wall = time.perf_counter() - started
         return EpisodeRecord(mode, episode // self.run.episodes_per_part, episode, steps, success,
                              float(episode_return), epsilon, float(np.mean(losses)) if losses else math.nan,
                              self.run.arena_seed, episode, steps / wall if wall > 0 else 0.0, wall,
                              distance, timed_out)
+
+    def _finish(self, transition: _Transition, training: bool) -> None:
+        """Replay (when training) and the step hooks (live state, recorder) for one finished step."""
+        if training:
+            self.learner.observe(transition.obs, transition.action, transition.reward, transition.next_obs,
+                                 transition.terminated, transition.truncated)
+        self.hooks.on_step(transition.record)
 
     # --- persistence ----------------------------------------------------------------------
     def _persist(self) -> None:

@@ -340,6 +340,7 @@ def run_scripted_episodes(
                 terminated=last and ending == "terminated", truncated=last and ending == "truncated",
             )
             record.append((action, q_values.tobytes(), learner.train_step_if_due()))
+        learner.settle()  # as the trainer does at every episode end (async_update)
         if journal is not None:
             journal.flush(learner.replay, segment_id=episode)
     return record

@@ -1,4 +1,7 @@
-"""A training run SIGKILLed mid-episode and restarted ends bit-identical to an uninterrupted one."""
+"""A training run SIGKILLed mid-episode and restarted ends bit-identical to an uninterrupted one.
+
+Both update modes: synchronous, and async_update (gradient steps in a worker thread).
+"""
 
 from __future__ import annotations
 
@@ -39,8 +42,8 @@ def script_env() -> dict[str, str]:
     return env
 
 
-def command(output_dir: Path) -> list[str]:
-    return [sys.executable, str(SCRIPT), str(output_dir), str(EPISODES)]
+def command(output_dir: Path, update: str) -> list[str]:
+    return [sys.executable, str(SCRIPT), str(output_dir), str(EPISODES), update]
 
 
 def csv_rows(path: Path) -> list[dict[str, str]]:
@@ -50,23 +53,24 @@ def csv_rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(handle))
 
 
-def run_in_process(output_dir: Path) -> None:
+def run_in_process(output_dir: Path, update: str) -> None:
     env = DirectEnv()
     try:
-        Runner(env, script.run_config(output_dir, EPISODES), script.tiny_config(), log=lambda _line: None).execute()
+        Runner(env, script.run_config(output_dir, EPISODES), script.tiny_config(update),
+               log=lambda _line: None).execute()
     finally:
         env.close()
 
 
-def run_to_completion(output_dir: Path) -> str:
-    done = subprocess.run(command(output_dir), env=script_env(), capture_output=True, text=True, timeout=180)
+def run_to_completion(output_dir: Path, update: str) -> str:
+    done = subprocess.run(command(output_dir, update), env=script_env(), capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-4000:]
     return done.stdout
 
 
-def kill_mid_episode(output_dir: Path) -> list[str]:
+def kill_mid_episode(output_dir: Path, update: str) -> list[str]:
     """Start a run, SIGKILL it during the episode after the third checkpoint; its output lines."""
-    process = subprocess.Popen(command(output_dir), env=script_env(), stdout=subprocess.PIPE,
+    process = subprocess.Popen(command(output_dir, update), env=script_env(), stdout=subprocess.PIPE,
                                stderr=subprocess.DEVNULL, text=True)
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(line.strip() for line in process.stdout), daemon=True)
@@ -90,23 +94,24 @@ def kill_mid_episode(output_dir: Path) -> list[str]:
     return lines
 
 
-def restored_learner(output_dir: Path) -> tuple[DQNLearner, dict]:
+def restored_learner(output_dir: Path, update: str) -> tuple[DQNLearner, dict]:
     payload = load_checkpoint(output_dir / "checkpoint.pt")
-    learner = DQNLearner(script.tiny_config())
+    learner = DQNLearner(script.tiny_config(update))
     learner.load_state_dict(payload["learner"], journal=ReplayJournal(output_dir / "replay"))
     return learner, payload
 
 
-@pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+@pytest.fixture(scope="module", params=["sync", "async"])
+def runs(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    update = request.param
     uninterrupted = tmp_path_factory.mktemp("a")
     resumed = tmp_path_factory.mktemp("b")
-    run_in_process(uninterrupted)  # same code, same seeds: a process of its own is not needed
-    killed_lines = kill_mid_episode(resumed)
+    run_in_process(uninterrupted, update)  # same code, same seeds: a process of its own is not needed
+    killed_lines = kill_mid_episode(resumed, update)
     rows_at_kill = csv_rows(resumed / "episodes.csv")
-    resumed_output = run_to_completion(resumed)
+    resumed_output = run_to_completion(resumed, update)
     return {"a": uninterrupted, "b": resumed, "killed_lines": killed_lines, "rows_at_kill": rows_at_kill,
-            "resumed_output": resumed_output}
+            "resumed_output": resumed_output, "update": update}
 
 
 def test_kill_landed_mid_run(runs: dict) -> None:
@@ -140,8 +145,8 @@ def test_final_weights_bit_identical(runs: dict) -> None:
 
 
 def test_replay_journal_restores_identically(runs: dict) -> None:
-    learner_a, payload_a = restored_learner(runs["a"])
-    learner_b, _ = restored_learner(runs["b"])
+    learner_a, payload_a = restored_learner(runs["a"], runs["update"])
+    learner_b, _ = restored_learner(runs["b"], runs["update"])
     replay_a, replay_b = learner_a.replay, learner_b.replay
     assert replay_a.full and len(replay_a) == replay_a.capacity  # the ring wrapped: segments were retired
     assert (replay_a.pos, replay_a.total_added) == (replay_b.pos, replay_b.total_added)
@@ -153,5 +158,5 @@ def test_replay_journal_restores_identically(runs: dict) -> None:
     assert segments == sorted(p.name for p in (runs["a"] / "replay").iterdir())
     assert not any(name.endswith(".tmp") for name in segments)
     # Restoring is repeatable: it does not consume the journal.
-    again, _ = restored_learner(runs["b"])
+    again, _ = restored_learner(runs["b"], runs["update"])
     np.testing.assert_array_equal(again.replay.observations, replay_b.observations)
