@@ -61,7 +61,7 @@ def core_steps_per_second(steps: int) -> tuple[float, float]:
 class LockstepClient:
     """A separate-process client of a real sim_node, stepping it the way RosEnv does."""
 
-    def __init__(self) -> None:
+    def __init__(self, sim_cpus: set[int] | None = None) -> None:
         import rclpy
         from geometry_msgs.msg import PoseStamped, Twist
         from nav_msgs.msg import Odometry
@@ -81,6 +81,8 @@ class LockstepClient:
         self._stamp_ns = time_to_nanoseconds
         self.sim = subprocess.Popen([str(Path(sys.executable).parent / "sim_node")], stdout=subprocess.DEVNULL,
                                     stderr=subprocess.DEVNULL)
+        if sim_cpus:
+            os.sched_setaffinity(self.sim.pid, sim_cpus)  # before rclpy starts its threads there
         rclpy.init()
         self.node = Node("bench_client")
         self._latest: dict[str, int] = {}
@@ -152,8 +154,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=600, help="steps per round and side")
     parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--pin", action="store_true",
+                        help="sim_node on CPU 0, this process (client and core) on CPU 1")
     args = parser.parse_args()
-    client = LockstepClient()
+    sim_cpus = None
+    if args.pin:
+        sim_cpus = {0}
+        os.sched_setaffinity(0, {1})
+    client = LockstepClient(sim_cpus)
     cores, core_cpus, ross, ratios = [], [], [], []
     try:
         client.steps_per_second(EPISODE_LENGTH)  # warm-up: DDS discovery, caches
@@ -164,7 +172,8 @@ def main() -> None:
             print(f"round {round_index + 1}: core {core:6.1f}  ROS {ros:6.1f}  ratio {ros / core:.3f}", flush=True)
     finally:
         client.close()
-    print(f"load average (1 min) during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print(f"load average (1 min) during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
+          + (", sim_node pinned to CPU 0, client and core to CPU 1" if args.pin else ""))
     print(f"core world steps per CPU second (one core):      {statistics.median(core_cpus):8.1f}   target >= 200")
     print(f"core world steps/s (physics + render, defaults): {statistics.median(cores):8.1f}")
     print(f"ROS lockstep steps/s (separate client process):  {statistics.median(ross):8.1f}")

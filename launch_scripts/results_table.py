@@ -2,6 +2,9 @@
 """The README's results table from the JSON summaries the agent writes, next to the paper's.
 
     .venv/bin/python launch_scripts/results_table.py runs/paper runs/strong
+
+Rows are named after the run folder (by convention the preset's name; a folder kept from an earlier
+definition of a preset carries the name that preset has now, e.g. runs/strong_single).
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ def main(argv: list[str]) -> int:
         wall = wall_file.read_text().split(":")[-1].strip() if wall_file.exists() else ""
         wall = minutes(float(wall.split()[0])) + " (ROS graph)" if wall else (
             minutes(train["wall_time_s"]) if train else "?")
-        preset = train["preset"] if train else run.name
+        preset = run.name
         for suffix, policy in (("", "greedy"), ("_eps0.05", "epsilon 0.05")):
             for episodes in (40, 100):
                 summary = load(run / f"eval_{episodes}{suffix}_summary.json")
@@ -62,7 +65,7 @@ def main(argv: list[str]) -> int:
         train = load(run / "episodes_summary.json")
         if not train:
             continue
-        print(f"\nTable 1, `{train['preset']}` (training, per part of 50 episodes):\n")
+        print(f"\nTable 1, `{run.name}` (training, per part of 50 episodes):\n")
         print("| part | episodes | success rate | minimum steps | paper: success rate | paper: minimum steps |")
         print("|---|---|---|---|---|---|")
         for index, part in enumerate(train["table1"]):

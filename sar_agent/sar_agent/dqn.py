@@ -194,11 +194,12 @@ PRESETS: dict[str, dict[str, Any]] = {
 # motion between frames tells it apart (README, Results: 42.5 % greedy on one frame, 72.5 % on two).
 PRESETS["strong_single"] = {**PRESETS["strong"], "frame_stack": 1}
 PRESETS["strong_stacked"] = {**PRESETS["strong"], "frame_stack": 2}
-# Four frames (2 s of motion at the 0.5 s control period), as Mnih et al. feed their DQN.
-PRESETS["strong"]["frame_stack"] = 4
-# Learning overlaps acting and simulating (see DQNConfig.async_update); the variants above keep
-# the synchronous update they were measured with.
-PRESETS["strong"]["async_update"] = True
+# Two frames, and learning that overlaps acting and simulating (see DQNConfig.async_update); the
+# variants above keep the synchronous update they were measured with.
+PRESETS["strong"].update(frame_stack=2, async_update=True)
+# Four frames (2 s of motion), as Mnih et al. feed their DQN: trained better (86-92 % per part) but
+# evaluated worse greedily (37.5 % on 40 held-out arenas, README) than two; kept to reproduce that.
+PRESETS["strong_4frames"] = {**PRESETS["strong"], "frame_stack": 4}
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:
@@ -270,6 +271,16 @@ class QNetwork(nn.Module):
 
 def _mlp_head(in_features: int, out_features: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(in_features, 128), nn.ReLU(), nn.Linear(128, out_features))
+
+
+def copy_weights(source: nn.Module, destination: nn.Module) -> None:
+    """In-place copy of every parameter and buffer (what load_state_dict does, without its Python overhead:
+    it runs after every update with async_update)."""
+    with torch.no_grad():
+        for src, dst in zip(source.parameters(), destination.parameters(), strict=True):
+            dst.copy_(src)
+        for src, dst in zip(source.buffers(), destination.buffers(), strict=True):
+            dst.copy_(src)
 
 
 def describe_network(net: QNetwork) -> str:
@@ -428,7 +439,7 @@ class DQNLearner:
             return None
         loss = self._update_in_flight.result()
         self._update_in_flight = None
-        self.actor.load_state_dict(self.online.state_dict())
+        copy_weights(self.online, self.actor)
         return loss
 
     def _train_due(self) -> bool:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import math
 from pathlib import Path
 from typing import Any
 
@@ -406,3 +408,22 @@ def test_load_refuses_config_mismatch_and_missing_journal(tmp_path: Path) -> Non
     ReplayJournal(tmp_path).flush(learner.replay, segment_id=0)
     with pytest.raises(ValueError, match="ReplayJournal"):
         DQNLearner(small_config("paper")).load_state_dict(learner.state_dict(include_replay_storage=False))
+
+
+def test_async_update_acts_with_the_previous_update_until_it_lands() -> None:
+    learner = DQNLearner(small_config("strong", n_step=1, async_update=True, target_update_interval=1000))
+    initial = copy.deepcopy(learner.online)
+    step = 0
+    while not learner._train_due():
+        learner.observe(random_image((0, step)), step % 5, 1.0, random_image((0, step + 1)), False, False)
+        step += 1
+    assert learner.train_step_if_due() is None  # launched in the worker: no loss has landed yet
+    assert weights_equal(learner.actor, initial)  # act() still uses the weights before the update
+    loss = learner.settle()
+    assert loss is not None and math.isfinite(loss)
+    assert weights_equal(learner.actor, learner.online) and not weights_equal(learner.actor, initial)
+    assert learner.gradient_steps == 1 and learner.settle() is None
+    with pytest.raises(RuntimeError, match="settle"):
+        learner.observe(random_image((0, step)), 0, 1.0, random_image((0, step + 1)), False, False)
+        learner.train_step_if_due()
+        learner.state_dict()
