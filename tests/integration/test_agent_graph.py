@@ -39,6 +39,7 @@ from rclpy.parameter import parameter_value_to_python
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
+from rosgraph import ros_graph
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import DQNLearner
 from sar_agent.envs import DirectEnv
@@ -89,29 +90,6 @@ def sim_node(log: Path, *ros_args: str) -> Iterator[subprocess.Popen]:
         yield process
     finally:
         stop(process)
-
-
-@contextlib.contextmanager
-def ros_graph() -> Iterator[tuple[Context, SingleThreadedExecutor]]:
-    """A context of its own and an executor spinning in a background thread (as agent_node does)."""
-    context = Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-
-    def spin() -> None:
-        with contextlib.suppress(ExternalShutdownException):
-            executor.spin()
-
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    try:
-        yield context, executor
-    finally:
-        executor.shutdown(timeout_sec=5.0)
-        thread.join(timeout=10.0)
-        for node in list(executor.get_nodes()):
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 def add_node(context: Context, executor: SingleThreadedExecutor, name: str, namespace: str = "") -> Node:

@@ -6,44 +6,18 @@ agent_node); no simulator needed.
 
 from __future__ import annotations
 
-import contextlib
-import threading
 import time
-from typing import Iterator
 
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Int32
 from std_srvs.srv import Trigger
 
+from rosgraph import ros_graph
 from sar_msgs_py import qos
 from sar_msgs_py.waiting import SubscriptionWaiter, WaiterOnlyGroup
-
-
-@contextlib.contextmanager
-def spinning_context() -> Iterator[tuple[Context, SingleThreadedExecutor]]:
-    context = Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-
-    def spin() -> None:
-        with contextlib.suppress(ExternalShutdownException):
-            executor.spin()
-
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    try:
-        yield context, executor
-    finally:
-        executor.shutdown(timeout_sec=5.0)
-        thread.join(timeout=10.0)
-        for node in list(executor.get_nodes()):
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 def wait_for_match(publisher: object, timeout: float = 10.0) -> None:
@@ -54,7 +28,7 @@ def wait_for_match(publisher: object, timeout: float = 10.0) -> None:
 
 
 def test_waiter_takes_every_message_in_order_and_the_executor_none() -> None:
-    with spinning_context() as (context, executor):
+    with ros_graph() as (context, executor):
         node = Node("waiter_probe", context=context)
         executor.add_node(node)  # spun in the background: it must still never run the waiter's group
         by_waiter, by_executor = [], []
@@ -82,7 +56,7 @@ def test_waiter_takes_every_message_in_order_and_the_executor_none() -> None:
 
 
 def test_waiter_drains_a_queue_in_one_call() -> None:
-    with spinning_context() as (context, executor):
+    with ros_graph() as (context, executor):
         node = Node("drain_probe", context=context)
         received = []
         depth5 = qos.SENSOR_QOS  # KEEP_LAST 5
@@ -99,7 +73,7 @@ def test_waiter_drains_a_queue_in_one_call() -> None:
 
 
 def test_a_service_request_wakes_the_waiter_without_being_taken() -> None:
-    with spinning_context() as (context, executor):
+    with ros_graph() as (context, executor):
         server = Node("service_probe", context=context)  # not in the executor: served by hand below
         client_node = Node("client_probe", context=context)
         executor.add_node(client_node)
@@ -129,6 +103,6 @@ def test_a_service_request_wakes_the_waiter_without_being_taken() -> None:
 
 
 def test_a_waiter_needs_a_subscription() -> None:
-    with spinning_context() as (context, _executor):
+    with ros_graph() as (context, _executor):
         with pytest.raises(ValueError, match="at least one subscription"):
             SubscriptionWaiter(context, [])
