@@ -513,7 +513,7 @@ class DQNLearner:
         self.settle()
         self.online.load_state_dict(weights)
         if self.actor is not self.online:
-            self.actor.load_state_dict(weights)
+            copy_weights(self.online, self.actor)
 
     def _check_compatible(self, state: dict[str, Any]) -> None:
         if state.get("format_version") != STATE_FORMAT_VERSION:
