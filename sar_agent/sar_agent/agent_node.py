@@ -81,6 +81,7 @@ class AgentNode(Node):
                                                   "m, success radius", **_float(0.05, 1.0)))
         learning_starts = self._declare("learning_starts", -1, "env steps before learning; -1 = preset",
                                         **_int(-1, 10_000_000))
+        gamma = self._declare("gamma", -1.0, "discount factor; -1 = preset", **_float(-1.0, 1.0))
         # Dynamically typed: `-p record:=off` arrives as YAML boolean false.
         record = self._declare("record", "light", "all | light (frames every frames_every-th training "
                                "episode and all evaluation) | eval_only | off", dynamic_typing=True)
@@ -112,6 +113,8 @@ class AgentNode(Node):
                                      "epsilon_decay_episodes": int(per_part_) // 2}
         if int(learning_starts) >= 0:
             overrides["learning_starts"] = int(learning_starts)
+        if float(gamma) >= 0.0:
+            overrides["gamma"] = float(gamma)
         self.bag_folder = Path(bag_dir) if bag_dir else Path("bags") / run.output_dir.name / run.run_stem
         return run, env, overrides
 

@@ -232,13 +232,17 @@ class SimNode(Node):
             self.get_logger().error("robot state is not finite; observation not published",
                                     throttle_duration_sec=1.0)
             return
+        # Order matters in lockstep, where the client waits for odom, victim_pose and image_raw
+        # before it sends the next command: /clock first (time advances before data carries its
+        # stamp), the poses before rendering (the client takes them while the camera renders),
+        # camera_info after the image (nothing in the step loop waits for it).
         clock = Clock()
         clock.clock = stamp
         self._clock_pub.publish(clock)
         self._odom_pub.publish(convert.odometry(state, stamp))
         self._victim_pub.publish(convert.victim_pose(self._world.victim_xy(), stamp))
-        self._info_pub.publish(convert.camera_info(self._intrinsics, stamp))
         self._image_pub.publish(array_to_image(self._world.render(), stamp, names.FRAME_CAMERA_OPTICAL))
+        self._info_pub.publish(convert.camera_info(self._intrinsics, stamp))
 
     def _publish_status(self) -> None:
         status = DiagnosticStatus(level=DiagnosticStatus.OK, name="sar_sim", message=self.node_config.mode)

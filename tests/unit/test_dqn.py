@@ -80,10 +80,22 @@ def test_presets_match_their_definitions() -> None:
         True, True, 3, "huber", 10.0,
     )
     assert strong.reward_scale == 0.1
-    protocol = ("gamma", "batch_size", "buffer_size", "learning_starts", "target_update_interval",
+    protocol = ("batch_size", "buffer_size", "learning_starts", "target_update_interval",
                 "epsilon_start", "epsilon_end", "episodes_per_part", "epsilon_decay_episodes", "image_shape")
     assert all(getattr(paper, name) == getattr(strong, name) for name in protocol)
     assert (paper.image_shape, paper.num_actions, paper.gamma) == ((39, 52, 3), 5, 0.99)
+    assert (strong.gamma, strong.frame_stack, strong.async_update) == (0.9, 2, True)
+
+
+def test_earlier_strong_variants_keep_the_configs_they_were_measured_with() -> None:
+    strong = make_config("strong")
+    expected = {"strong_gamma099": (0.99, 2, True), "strong_stacked": (0.99, 2, False),
+                "strong_single": (0.99, 1, False), "strong_4frames": (0.99, 4, True)}
+    for preset, (gamma, frames, overlapped) in expected.items():
+        variant = make_config(preset)
+        assert (variant.gamma, variant.frame_stack, variant.async_update) == (gamma, frames, overlapped), preset
+        assert (variant.double_q, variant.dueling, variant.n_step, variant.loss) == (
+            strong.double_q, strong.dueling, strong.n_step, strong.loss), preset
 
 
 def test_make_config_overrides_and_rejects_unknowns() -> None:
@@ -190,7 +202,7 @@ def test_one_step_with_reward_scale() -> None:
     learner.observe(image(1), 3, 5.0, image(2), terminated=False, truncated=False)
     learner.observe(image(2), 4, -1.0, image(3), terminated=True, truncated=False)
     assert stored_transitions(learner) == [
-        (1, 3, pytest.approx(0.5), 2, pytest.approx(0.99)),
+        (1, 3, pytest.approx(0.5), 2, pytest.approx(learner.cfg.gamma)),
         (2, 4, pytest.approx(-0.1), 3, 0.0),
     ]
 
