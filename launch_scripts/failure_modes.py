@@ -1,0 +1,69 @@
+#!/usr/bin/env python3
+"""Replays a run's checkpoint greedily in-process (DirectEnv, no ROS) on the held-out arenas and
+says how each episode ended (sar_agent.failures: reached, pushing, turning, pinned, wandering).
+
+    .venv/bin/python launch_scripts/failure_modes.py runs/strong            # 40 arenas of seed 1000000
+    .venv/bin/python launch_scripts/failure_modes.py runs/strong --episodes 100
+
+In-process replays of a policy can differ from its evaluation through ROS in a few arenas (the
+cmd_vel round trip is a few ulps off and contacts amplify it; README, Limitations).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from sar_agent.checkpoint import load_checkpoint
+from sar_agent.dqn import DQNLearner, make_config
+from sar_agent.envs import DirectEnv
+from sar_agent.failures import REACHED, classify_episode, count_modes
+from sar_agent.trainer import CHECKPOINT_NAME, EVAL_SEED_OFFSET, FrameStack, config_from_state
+
+STEP_LIMIT = 400  # the paper's evaluation limit
+
+
+def replay_episode(env: DirectEnv, learner: DQNLearner, arena_seed: int, index: int) -> tuple[str, int, float]:
+    obs, info = env.reset(options={"arena_seed": arena_seed, "arena_index": index, "max_steps": STEP_LIMIT})
+    frames = FrameStack(learner.cfg.frame_stack)
+    observation = frames.reset(obs)
+    actions: list[int] = []
+    positions: list[tuple[float, float]] = []
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action, _ = learner.act(observation, 0.0)
+        obs, _, terminated, truncated, info = env.step(action)
+        observation = frames.push(obs)
+        actions.append(action)
+        positions.append(info["pose"][:2])
+    return classify_episode(bool(info["success"]), actions, positions), len(actions), float(info["distance"])
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run", type=Path, help="run folder with checkpoint.pt")
+    parser.add_argument("--episodes", type=int, default=40)
+    parser.add_argument("--eval-seed", type=int, default=EVAL_SEED_OFFSET)
+    args = parser.parse_args(argv)
+    weights = load_checkpoint(args.run / CHECKPOINT_NAME)["learner"]
+    learner = DQNLearner(config_from_state(weights, make_config("paper")))
+    learner.load_online_weights(weights["online"])
+    env = DirectEnv()
+    modes = []
+    try:
+        for index in range(args.episodes):
+            mode, steps, distance = replay_episode(env, learner, args.eval_seed, index)
+            modes.append(mode)
+            print(f"arena {index:3d}: {mode:9s} steps {steps:3d} final distance {distance:.2f} m")
+    finally:
+        env.close()
+    counts = count_modes(modes)
+    print(f"{args.run} (preset {learner.cfg.preset}, gamma {learner.cfg.gamma:g}), {args.episodes} arenas of seed "
+          f"{args.eval_seed}: " + ", ".join(f"{mode} {n}" for mode, n in counts.items()))
+    print(f"success rate {counts[REACHED] / max(1, args.episodes):.1%}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
