@@ -159,12 +159,13 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
 
 # Both presets share the paper's protocol (400 episodes = 8 parts of 50, epsilon 1 -> 0.1
 # over the first 25 episodes of each part, batch 32, 50k buffer, 1000-step warm-up and target
-# period); they differ in the learning algorithm (and `strong` in its discount, below).
+# period, gamma 0.9); they differ only in the learning algorithm.
 PRESETS: dict[str, dict[str, Any]] = {
     # The paper's modified DQN: vanilla max-target, MSE, single frame, no clipping.
     # lr 2.5e-4 with PyTorch's default Adam eps: the usual DQN learning rate (Mnih et al.
     # used 2.5e-4 with RMSProp); the paper gives no other value we could reproduce.
     "paper": dict(
+        gamma=0.9,  # the paper gives none; why 0.9 rather than Mnih's 0.99: see `strong` below
         learning_rate=2.5e-4,
         adam_eps=1e-8,
         double_q=False,
@@ -200,14 +201,16 @@ PRESETS["strong"].update(frame_stack=2, async_update=True)
 # Four frames (2 s of motion), as Mnih et al. feed their DQN: trained better (86-92 % per part) but
 # evaluated worse greedily (37.5 % on 40 held-out arenas, README) than two; kept to reproduce that.
 PRESETS["strong_4frames"] = {**PRESETS["strong"], "frame_stack": 4}
-# `strong` of the second session, kept to reproduce its results (52.5 % greedy).
+# `paper` and `strong` of the second session, kept to reproduce their results (28 % and 52.5 % greedy).
+PRESETS["paper_gamma099"] = {**PRESETS["paper"], "gamma": 0.99}
 PRESETS["strong_gamma099"] = dict(PRESETS["strong"])
 # gamma 0.9: in a static arena a greedy policy fails by repeating itself (stuck against a box with
 # the same view, or turning left-right in place), earning 0 reward for ever. Such a loop is worth
 # gamma^n of the best action's value (n-step targets), within approximation error of the best at
 # 0.99 (0.97 for n = 3) but clearly below it at 0.9 (0.73), so the learned values tell the loop
 # apart. The distance reward is dense, so a 10-step horizon (~0.6 m of driving) still sees past a
-# detour round a box. Greedy on 40 held-out arenas: 80 % (125.8 steps) against 52.5 % (README).
+# detour round a box. Greedy on 40 held-out arenas: 80 % (125.8 steps) against 52.5 %, and for
+# `paper` 60 % (225.7 steps) against 28 % (README).
 PRESETS["strong"]["gamma"] = 0.9
 
 

@@ -80,14 +80,16 @@ def test_presets_match_their_definitions() -> None:
         True, True, 3, "huber", 10.0,
     )
     assert strong.reward_scale == 0.1
-    protocol = ("batch_size", "buffer_size", "learning_starts", "target_update_interval",
+    protocol = ("gamma", "batch_size", "buffer_size", "learning_starts", "target_update_interval",
                 "epsilon_start", "epsilon_end", "episodes_per_part", "epsilon_decay_episodes", "image_shape")
     assert all(getattr(paper, name) == getattr(strong, name) for name in protocol)
-    assert (paper.image_shape, paper.num_actions, paper.gamma) == ((39, 52, 3), 5, 0.99)
+    assert (paper.image_shape, paper.num_actions, paper.gamma, paper.frame_stack) == ((39, 52, 3), 5, 0.9, 1)
     assert (strong.gamma, strong.frame_stack, strong.async_update) == (0.9, 2, True)
 
 
-def test_earlier_strong_variants_keep_the_configs_they_were_measured_with() -> None:
+def test_earlier_variants_keep_the_configs_they_were_measured_with() -> None:
+    assert make_config("paper_gamma099") == dataclasses.replace(make_config("paper"), preset="paper_gamma099",
+                                                                gamma=0.99)
     strong = make_config("strong")
     expected = {"strong_gamma099": (0.99, 2, True), "strong_stacked": (0.99, 2, False),
                 "strong_single": (0.99, 1, False), "strong_4frames": (0.99, 4, True)}
@@ -101,7 +103,7 @@ def test_earlier_strong_variants_keep_the_configs_they_were_measured_with() -> N
 def test_make_config_overrides_and_rejects_unknowns() -> None:
     assert make_config("strong", seed=7).seed == 7
     assert make_config("paper", image_shape=[20, 30, 3]).image_shape == (20, 30, 3)
-    with pytest.raises(ValueError, match="paper, strong"):
+    with pytest.raises(ValueError, match="valid presets: paper, paper_gamma099, strong"):
         make_config("rainbow")
     with pytest.raises(ValueError, match="lr"):
         make_config("paper", lr=1e-3)
