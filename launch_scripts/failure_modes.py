@@ -15,13 +15,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import DQNLearner, make_config
 from sar_agent.envs import DirectEnv
 from sar_agent.failures import REACHED, classify_episode, count_modes
-from sar_agent.trainer import CHECKPOINT_NAME, EVAL_SEED_OFFSET, FrameStack, config_from_state
+from sar_agent.trainer import CHECKPOINT_NAME, EVAL, EVAL_SEED_OFFSET, FrameStack, RunConfig, learner_from_checkpoint
 
-STEP_LIMIT = 400  # the paper's evaluation limit
+STEP_LIMIT = RunConfig(mode=EVAL).step_limit  # the paper's evaluation limit (400)
 
 
 def replay_episode(env: DirectEnv, learner: DQNLearner, arena_seed: int, index: int) -> tuple[str, int, float]:
@@ -46,9 +45,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--episodes", type=int, default=40)
     parser.add_argument("--eval-seed", type=int, default=EVAL_SEED_OFFSET)
     args = parser.parse_args(argv)
-    weights = load_checkpoint(args.run / CHECKPOINT_NAME)["learner"]
-    learner = DQNLearner(config_from_state(weights, make_config("paper")))
-    learner.load_online_weights(weights["online"])
+    learner = learner_from_checkpoint(args.run / CHECKPOINT_NAME, make_config("paper"))
     env = DirectEnv()
     modes = []
     try:

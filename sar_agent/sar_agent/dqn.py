@@ -165,7 +165,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # lr 2.5e-4 with PyTorch's default Adam eps: the usual DQN learning rate (Mnih et al.
     # used 2.5e-4 with RMSProp); the paper gives no other value we could reproduce.
     "paper": dict(
-        gamma=0.9,  # the paper gives none; why 0.9 rather than Mnih's 0.99: see `strong` below
+        gamma=0.9,  # the paper gives none; why 0.9 rather than Mnih's 0.99: see below
         learning_rate=2.5e-4,
         adam_eps=1e-8,
         double_q=False,
@@ -180,6 +180,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # damps the step size of rarely-updated weights; reward_scale 0.1 keeps TD errors
     # mostly inside Huber's quadratic zone.
     "strong": dict(
+        gamma=0.9,
         learning_rate=2.5e-4,
         adam_eps=1.5e-4,
         double_q=True,
@@ -190,28 +191,29 @@ PRESETS: dict[str, dict[str, Any]] = {
         reward_scale=0.1,
     ),
 }
-# The learning algorithm of `strong` on fewer frames, kept to reproduce earlier results: a greedy
-# single-frame policy repeats itself when the view does not change (stuck against a box), and
-# motion between frames tells it apart (README, Results: 42.5 % greedy on one frame, 72.5 % on two).
-PRESETS["strong_single"] = {**PRESETS["strong"], "frame_stack": 1}
-PRESETS["strong_stacked"] = {**PRESETS["strong"], "frame_stack": 2}
+# gamma 0.9 (both presets): in a static arena a greedy policy fails by repeating itself (stuck
+# against a box with the same view, or turning left-right in place), earning 0 reward for ever.
+# Such a loop is worth gamma^n of the best action's value (n-step targets), within approximation
+# error of the best at 0.99 (0.97 for n = 3) but clearly below it at 0.9 (0.73), so the learned
+# values tell the loop apart. The distance reward is dense, so a 10-step horizon (~0.6 m of
+# driving) still sees past a detour round a box. Greedy on 40 held-out arenas: `strong` 80 %
+# (125.8 steps) against 52.5 % at 0.99, `paper` 60 % (225.7 steps) against 28 % (README).
+#
+# Earlier definitions, all at gamma 0.99, kept to reproduce their rows in README's Results.
+_GAMMA_099 = {"gamma": 0.99}
+PRESETS["paper_gamma099"] = {**PRESETS["paper"], **_GAMMA_099}  # `paper` of the first two sessions
+# The learning algorithm of `strong` on fewer frames: a greedy single-frame policy repeats itself
+# when the view does not change (stuck against a box), and motion between frames tells it apart
+# (README, Results: 42.5 % greedy on one frame, 72.5 % on two).
+PRESETS["strong_single"] = {**PRESETS["strong"], **_GAMMA_099, "frame_stack": 1}
+PRESETS["strong_stacked"] = {**PRESETS["strong"], **_GAMMA_099, "frame_stack": 2}
 # Two frames, and learning that overlaps acting and simulating (see DQNConfig.async_update); the
 # variants above keep the synchronous update they were measured with.
 PRESETS["strong"].update(frame_stack=2, async_update=True)
 # Four frames (2 s of motion), as Mnih et al. feed their DQN: trained better (86-92 % per part) but
-# evaluated worse greedily (37.5 % on 40 held-out arenas, README) than two; kept to reproduce that.
-PRESETS["strong_4frames"] = {**PRESETS["strong"], "frame_stack": 4}
-# `paper` and `strong` of the second session, kept to reproduce their results (28 % and 52.5 % greedy).
-PRESETS["paper_gamma099"] = {**PRESETS["paper"], "gamma": 0.99}
-PRESETS["strong_gamma099"] = dict(PRESETS["strong"])
-# gamma 0.9: in a static arena a greedy policy fails by repeating itself (stuck against a box with
-# the same view, or turning left-right in place), earning 0 reward for ever. Such a loop is worth
-# gamma^n of the best action's value (n-step targets), within approximation error of the best at
-# 0.99 (0.97 for n = 3) but clearly below it at 0.9 (0.73), so the learned values tell the loop
-# apart. The distance reward is dense, so a 10-step horizon (~0.6 m of driving) still sees past a
-# detour round a box. Greedy on 40 held-out arenas: 80 % (125.8 steps) against 52.5 %, and for
-# `paper` 60 % (225.7 steps) against 28 % (README).
-PRESETS["strong"]["gamma"] = 0.9
+# evaluated worse greedily (37.5 % on 40 held-out arenas, README) than two.
+PRESETS["strong_4frames"] = {**PRESETS["strong"], **_GAMMA_099, "frame_stack": 4}
+PRESETS["strong_gamma099"] = {**PRESETS["strong"], **_GAMMA_099}  # `strong` of the second session
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:

@@ -159,6 +159,14 @@ def config_from_state(state: dict[str, Any], fallback: DQNConfig) -> DQNConfig:
     return make_config(preset, **saved)
 
 
+def learner_from_checkpoint(path: Path, fallback: DQNConfig) -> DQNLearner:
+    """A learner with a checkpoint's config and online weights: what evaluation needs."""
+    weights = load_checkpoint(path)["learner"]
+    learner = DQNLearner(config_from_state(weights, fallback))
+    learner.load_online_weights(weights["online"])
+    return learner
+
+
 def format_episode(record: EpisodeRecord, total: int, eta_seconds: float) -> str:
     """One log line per episode: part, episode, epsilon, steps, success, return, loss, speed, ETA."""
     return (f"[{record.mode}] part {record.part + 1} ep {record.episode + 1:4d}/{total} "
@@ -233,9 +241,7 @@ class Runner:
             source = self.run.checkpoint or path
             if not source.exists():
                 raise FileNotFoundError(f"no checkpoint to evaluate at {source}")
-            weights = load_checkpoint(source)["learner"]
-            self.learner = DQNLearner(config_from_state(weights, self.dqn))
-            self.learner.load_online_weights(weights["online"])
+            self.learner = learner_from_checkpoint(source, self.dqn)
             self.log(f"evaluating {source} (preset {self.learner.cfg.preset})")
 
     # --- the loop -------------------------------------------------------------------------

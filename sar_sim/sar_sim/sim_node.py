@@ -234,15 +234,16 @@ class SimNode(Node):
             return
         # Order matters in lockstep, where the client waits for odom, victim_pose and image_raw
         # before it sends the next command: /clock first (time advances before data carries its
-        # stamp), the poses before rendering (the client takes them while the camera renders),
-        # camera_info after the image (nothing in the step loop waits for it).
+        # stamp), the poses before rendering (the client takes them while the camera renders), and
+        # image_raw last, so that a client may take the image as the end of the set.
         clock = Clock()
         clock.clock = stamp
         self._clock_pub.publish(clock)
         self._odom_pub.publish(convert.odometry(state, stamp))
         self._victim_pub.publish(convert.victim_pose(self._world.victim_xy(), stamp))
-        self._image_pub.publish(array_to_image(self._world.render(), stamp, names.FRAME_CAMERA_OPTICAL))
+        pixels = self._world.render()
         self._info_pub.publish(convert.camera_info(self._intrinsics, stamp))
+        self._image_pub.publish(array_to_image(pixels, stamp, names.FRAME_CAMERA_OPTICAL))
 
     def _publish_status(self) -> None:
         status = DiagnosticStatus(level=DiagnosticStatus.OK, name="sar_sim", message=self.node_config.mode)
