@@ -67,12 +67,17 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     tmp_path = Path(tmp_name)
     try:
-        with os.fdopen(fd, "wb") as tmp_file:
-            torch.save(payload, tmp_file)
-            tmp_file.flush()
-            os.fsync(tmp_file.fileno())
+        # torch.save gets the file name, not a Python file object: through a file object its C++
+        # writer calls back into Python, and a Ctrl-C landing in that callback comes out as a
+        # RuntimeError ("unexpected pos ...") instead of KeyboardInterrupt, i.e. as a failed run.
+        torch.save(payload, tmp_name)
+        os.fsync(fd)  # the descriptor mkstemp opened is the same file: this syncs torch's writes
+        os.close(fd)
+        fd = -1
         os.replace(tmp_path, path)
     except BaseException:
+        if fd >= 0:
+            os.close(fd)
         tmp_path.unlink(missing_ok=True)
         raise
     fsync_directory(path.parent)

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import _thread
 import io
 import os
+import threading
+import time
 import pickle
 from pathlib import Path
 from typing import Any
@@ -76,10 +79,10 @@ def test_crash_mid_write_never_touches_old_checkpoint(tmp_path: Path, monkeypatc
     save_checkpoint(path, good_payload())
     real_save = torch.save
 
-    def partial_save(obj: Any, f: Any) -> None:
+    def partial_save(obj: Any, f: str) -> None:
         buffer = io.BytesIO()
         real_save(obj, buffer)
-        f.write(buffer.getvalue()[:50])  # half a file, then the process "dies"
+        Path(f).write_bytes(buffer.getvalue()[:50])  # half a file, then the process "dies"
         raise KeyboardInterrupt
 
     monkeypatch.setattr(checkpoint.torch, "save", partial_save)
@@ -87,6 +90,37 @@ def test_crash_mid_write_never_touches_old_checkpoint(tmp_path: Path, monkeypatc
         save_checkpoint(path, {"episode": 4})
     assert load_checkpoint(path)["episode"] == 3
     assert [p.name for p in tmp_path.iterdir()] == ["checkpoint.pt"]
+
+
+def test_ctrl_c_during_a_write_is_a_keyboard_interrupt_and_leaves_a_checkpoint(tmp_path: Path) -> None:
+    # Through a Python file object, torch.save's C++ writer turned a Ctrl-C landing in its write
+    # callback into RuntimeError("unexpected pos ..."), so an interrupted agent reported a failure.
+    path = tmp_path / "checkpoint.pt"
+    payload = {"weights": [torch.randn(256, 256) for _ in range(8)]}
+    save_checkpoint(path, payload)
+    interrupted = 0
+    for trial in range(30):
+        fired = threading.Event()
+
+        def interrupt(delay: float = 0.0003 * trial) -> None:
+            time.sleep(delay)
+            _thread.interrupt_main()
+            fired.set()
+
+        try:
+            threading.Thread(target=interrupt).start()
+            save_checkpoint(path, payload)
+            fired.wait()
+            time.sleep(0.01)  # let a late interrupt land here, outside the save
+        except KeyboardInterrupt:
+            interrupted += 1
+        fired.wait()
+        try:
+            time.sleep(0.01)
+        except KeyboardInterrupt:
+            pass
+        assert len(load_checkpoint(path)["weights"]) == 8
+    assert interrupted == 30
 
 
 def test_replace_happens_only_after_fsync(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
