@@ -169,11 +169,12 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
     node: AgentNode | None = None
     executor = SingleThreadedExecutor()
+    spinner = threading.Thread(target=spin_quietly, args=(executor,), daemon=True)
     code = 0
     try:
         node = AgentNode()
         executor.add_node(node)
-        threading.Thread(target=spin_quietly, args=(executor,), daemon=True).start()
+        spinner.start()
         dqn = make_config(**node.overrides)
         log = node.get_logger().info
         log(f"run: {node.run_config}")
@@ -191,6 +192,8 @@ def main(args: list[str] | None = None) -> int:
         code = 1
     finally:
         executor.shutdown()
+        if spinner.is_alive():  # no thread may be inside rclpy while the node and context go away
+            spinner.join(timeout=5.0)
         if node is not None:
             node.recorder.close()
             node.destroy_node()
