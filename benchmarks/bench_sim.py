@@ -7,7 +7,8 @@ Both sides drive the same arenas with the same action sequence (physics cost dep
 so different arenas alone move the figure by 20 %), and they alternate in rounds so that a slow
 patch of this shared machine hits both: the ratio printed is the median of the per-round ratios.
 The client does what RosEnv does each step: publish a Twist, then take image_raw, odom and
-victim_pose (with the same stamp) through a SubscriptionWaiter.
+victim_pose (with the same stamp) through a SubscriptionWaiter, polling for up to RosEnv's
+observation_poll_period before it blocks (sim_node polls for commands likewise).
 
     make benchmark            # or: .venv/bin/python benchmarks/bench_sim.py --steps 600 --rounds 5
 """
@@ -27,6 +28,7 @@ from typing import Any
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
 
+from sar_agent.ros_env import RosEnvConfig  # noqa: E402
 from sar_msgs_py.epuck import WheelSpeeds  # noqa: E402
 from sar_sim.arena import generate_arena  # noqa: E402
 from sar_sim.config import SimConfig  # noqa: E402
@@ -61,7 +63,8 @@ def core_steps_per_second(steps: int) -> tuple[float, float]:
 class LockstepClient:
     """A separate-process client of a real sim_node, stepping it the way RosEnv does."""
 
-    def __init__(self, sim_cpus: set[int] | None = None) -> None:
+    def __init__(self, sim_cpus: set[int] | None = None, client_poll: float = 0.0,
+                 sim_poll: float | None = None) -> None:
         import rclpy
         from geometry_msgs.msg import PoseStamped, Twist
         from nav_msgs.msg import Odometry
@@ -79,8 +82,11 @@ class LockstepClient:
         self._rclpy, self._Parameter, self._Trigger = rclpy, Parameter, Trigger
         self._SetParameters = SetParameters
         self._stamp_ns = time_to_nanoseconds
-        self.sim = subprocess.Popen([str(Path(sys.executable).parent / "sim_node")], stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.DEVNULL)
+        self._poll_period = client_poll
+        command = [str(Path(sys.executable).parent / "sim_node")]
+        if sim_poll is not None:
+            command += ["--ros-args", "-p", f"command_poll_period:={sim_poll}"]
+        self.sim = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         if sim_cpus:
             os.sched_setaffinity(self.sim.pid, sim_cpus)  # before rclpy starts its threads there
         rclpy.init()
@@ -111,12 +117,14 @@ class LockstepClient:
         return receive
 
     def _wait_for_observation(self, after_ns: int) -> int:
-        deadline = time.monotonic() + 5.0
+        start = time.monotonic()
+        deadline, poll_end = start + 5.0, start + self._poll_period
         while len(self._latest) < 3 or min(self._latest.values()) <= after_ns \
                 or len(set(self._latest.values())) != 1:
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > deadline:
                 raise RuntimeError(f"no complete observation after stamp {after_ns} within 5 s")
-            self._waiter.spin_once(0.1)
+            self._waiter.spin_once(0.1, max(0.0, poll_end - now))
         return min(self._latest.values())
 
     def _call(self, client: Any, request: Any) -> Any:
@@ -152,16 +160,20 @@ class LockstepClient:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=600, help="steps per round and side")
-    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=400, help="steps per round and side")
+    parser.add_argument("--rounds", type=int, default=9)
     parser.add_argument("--pin", action="store_true",
                         help="sim_node on CPU 0, this process (client and core) on CPU 1")
+    parser.add_argument("--client-poll", type=float, default=RosEnvConfig().observation_poll_period,
+                        help="s the client polls for an observation before blocking (RosEnv's default)")
+    parser.add_argument("--sim-poll", type=float, default=None,
+                        help="sim_node's command_poll_period (default: the node's own)")
     args = parser.parse_args()
     sim_cpus = None
     if args.pin:
         sim_cpus = {0}
         os.sched_setaffinity(0, {1})
-    client = LockstepClient(sim_cpus)
+    client = LockstepClient(sim_cpus, args.client_poll, args.sim_poll)
     cores, core_cpus, ross, ratios = [], [], [], []
     try:
         client.steps_per_second(EPISODE_LENGTH)  # warm-up: DDS discovery, caches
@@ -172,13 +184,16 @@ def main() -> None:
             print(f"round {round_index + 1}: core {core:6.1f}  ROS {ros:6.1f}  ratio {ros / core:.3f}", flush=True)
     finally:
         client.close()
+    sim_poll = "default" if args.sim_poll is None else f"{args.sim_poll} s"
     print(f"load average (1 min) during the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
-          + (", sim_node pinned to CPU 0, client and core to CPU 1" if args.pin else ""))
+          + (", sim_node pinned to CPU 0, client and core to CPU 1" if args.pin else "")
+          + f"; polling: client {args.client_poll} s, sim_node {sim_poll}")
+    quartiles = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else ratios * 3
     print(f"core world steps per CPU second (one core):      {statistics.median(core_cpus):8.1f}   target >= 200")
     print(f"core world steps/s (physics + render, defaults): {statistics.median(cores):8.1f}")
     print(f"ROS lockstep steps/s (separate client process):  {statistics.median(ross):8.1f}")
     print(f"ratio ROS / core (median of {args.rounds} rounds):          {statistics.median(ratios):8.3f}"
-          "   target >= 0.85")
+          f"   target >= 0.85   (quartiles {quartiles[0]:.3f}-{quartiles[2]:.3f})")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ sar_agent:
     control_period: 0.5
     command_topic: cmd_vel
     observation_timeout: 5.0
+    observation_poll_period: 0.01
     image_width: 52
     image_height: 39
     record: light

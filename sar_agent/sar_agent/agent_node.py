@@ -97,6 +97,8 @@ class AgentNode(Node):
         command_topic = self._declare("command_topic", e.command_topic, "cmd_vel | wheel_velocities")
         timeout = self._declare("observation_timeout", e.observation_timeout, "s before a step is given up",
                                 **_float(0.01, 600.0))
+        poll = self._declare("observation_poll_period", e.observation_poll_period,
+                             "s a step polls for its observation before it blocks (0 = block)", **_float(0.0, 1.0))
         width = self._declare("image_width", e.image_width, "px, must match the camera", **_int(8, 1280))
         height = self._declare("image_height", e.image_height, "px, must match the camera", **_int(6, 960))
         run = RunConfig(mode=str(mode), episodes=int(episodes), episodes_per_part=int(per_part_),
@@ -105,7 +107,7 @@ class AgentNode(Node):
                         checkpoint=Path(checkpoint) if checkpoint else None)
         env = RosEnvConfig(image_width=int(width), image_height=int(height), mode=str(control_mode),
                            control_period=float(control_period), command_topic=str(command_topic),
-                           observation_timeout=float(timeout))
+                           observation_timeout=float(timeout), observation_poll_period=float(poll))
         overrides: dict[str, Any] = {"preset": str(preset), "seed": int(seed),
                                      "image_shape": (int(height), int(width), 3),
                                      "episodes_per_part": int(per_part_),

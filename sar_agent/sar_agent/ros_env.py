@@ -50,6 +50,9 @@ class RosEnvConfig:
     control_period: float = 0.5  # s of sim time per action in realtime mode
     command_topic: str = names.TOPIC_CMD_VEL  # or names.TOPIC_WHEEL_VELOCITIES
     observation_timeout: float = 5.0  # s of wall time before a step is given up
+    # s of wall time a wait polls (no blocking) before it blocks: a lockstep step is ~4 ms, and a
+    # thread that blocks that long wakes on a cold vCPU (see sar_msgs_py.waiting); 0 = block.
+    observation_poll_period: float = 0.01
     service_timeout: float = 10.0  # s of wall time for the simulator's reset/parameter services
     sim_node: str = names.SIM_NODE_NAME  # whose seed/arena_index parameters pick the arena
 
@@ -60,6 +63,8 @@ class RosEnvConfig:
             raise ValueError(f"command_topic must be cmd_vel or wheel_velocities, got '{self.command_topic}'")
         if self.observation_timeout <= 0 or self.service_timeout <= 0 or self.control_period <= 0:
             raise ValueError("timeouts and control_period must be positive")
+        if not 0.0 <= self.observation_poll_period <= 1.0:
+            raise ValueError(f"observation_poll_period must be in [0, 1] s, got {self.observation_poll_period}")
 
 
 @dataclass
@@ -170,16 +175,18 @@ class RosEnv(gym.Env):
             raise ExternalShutdownException()
 
     def _wait_for(self, predicate: Callable[[_Observation], bool], timeout: float) -> _Observation | None:
-        deadline = time.monotonic() + timeout
+        start = time.monotonic()
+        deadline, poll_end = start + timeout, start + self.config.observation_poll_period
         while True:
             self._check_running()
             if self._latest is not None and predicate(self._latest):
                 return self._latest
-            remaining = deadline - time.monotonic()
+            now = time.monotonic()
+            remaining = deadline - now
             if remaining <= 0:
                 return None
             try:
-                self._waiter.spin_once(min(remaining, 0.1))
+                self._waiter.spin_once(min(remaining, 0.1), max(0.0, poll_end - now))
             except Exception:  # the rcl wait fails once the context is shut down (Ctrl-C): not a failure
                 self._check_running()
                 raise

@@ -43,11 +43,12 @@ def image_to_array(msg: Image, expected_shape: tuple[int, int] | None = None) ->
     return rows.reshape(height, width, 3).copy()
 
 
-def array_to_image(pixels: np.ndarray, stamp: Time, frame_id: str) -> Image:
-    """HxWx3 uint8 array to ``sensor_msgs/Image`` (rgb8, tightly packed)."""
+def array_to_image(pixels: np.ndarray, stamp: Time, frame_id: str, msg: Image | None = None) -> Image:
+    """HxWx3 uint8 array to ``sensor_msgs/Image`` (rgb8, tightly packed); fills ``msg`` if given
+    (every field is set, so a publisher may reuse one message per topic)."""
     if pixels.dtype != np.uint8 or pixels.ndim != 3 or pixels.shape[2] != 3:
         raise MessageError(f"pixels must be HxWx3 uint8, got {pixels.dtype} {pixels.shape}")
-    msg = Image()
+    msg = Image() if msg is None else msg
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
     msg.height, msg.width = int(pixels.shape[0]), int(pixels.shape[1])

@@ -16,6 +16,7 @@ waiter can also watch services, so a request wakes the loop and gets an executor
 
 from __future__ import annotations
 
+import time
 from typing import Any, Iterable
 
 from rclpy.callback_groups import CallbackGroup
@@ -55,15 +56,35 @@ class SubscriptionWaiter:
                                         context.handle)
         self.service_ready = False  # set by the last wait: a request waits for an executor turn
 
-    def wait(self, timeout_sec: float) -> bool:
-        """True if a message is ready; False after ``timeout_sec`` (keep it short: Ctrl-C is polled)."""
+    def wait(self, timeout_sec: float, poll_sec: float = 0.0) -> bool:
+        """True if a message is ready; False after ``timeout_sec`` (keep it short: Ctrl-C is polled).
+
+        ``poll_sec`` > 0 first checks without blocking, again and again, for up to that long, and
+        only then blocks for the rest of ``timeout_sec``. Why: on this kind of VM a thread that
+        blocks lets its vCPU halt, and the wake-up plus cold caches cost the next physics step
+        about 10 % (measured in sim_node: 3.4-3.6 ms blocking vs 3.15 ms polling per step). A
+        lockstep server whose next command is due within a millisecond or two gains by polling.
+        """
+        if poll_sec > 0.0:
+            poll_end = time.monotonic() + min(poll_sec, timeout_sec)
+            while True:
+                if self._wait_once(0):
+                    return True
+                if self.service_ready or time.monotonic() >= poll_end:
+                    break
+            timeout_sec = max(0.0, timeout_sec - poll_sec)
+            if self.service_ready:
+                return False
+        return self._wait_once(max(0, int(timeout_sec * 1e9)))
+
+    def _wait_once(self, timeout_ns: int) -> bool:
         wait_set = self._wait_set
         wait_set.clear_entities()
         for subscription in self._subscriptions:
             wait_set.add_subscription(subscription.handle)
         for service in self._services:
             wait_set.add_service(service.handle)
-        wait_set.wait(max(0, int(timeout_sec * 1e9)))
+        wait_set.wait(timeout_ns)
         self.service_ready = bool(self._services) and bool(wait_set.get_ready_entities("service"))
         return bool(wait_set.get_ready_entities("subscription"))
 
@@ -79,6 +100,6 @@ class SubscriptionWaiter:
                 taken += 1
         return taken
 
-    def spin_once(self, timeout_sec: float) -> int:
+    def spin_once(self, timeout_sec: float, poll_sec: float = 0.0) -> int:
         """``wait`` then ``take_all``: the number of messages handled (0 on timeout)."""
-        return self.take_all() if self.wait(timeout_sec) else 0
+        return self.take_all() if self.wait(timeout_sec, poll_sec) else 0

@@ -7,6 +7,7 @@ sar_sim:
     control_period: 0.5
     real_time_factor: 1.0
     camera_hz: 10.0
+    command_poll_period: 0.005
     image_width: 52
     image_height: 39
     horizontal_fov: 0.84

@@ -16,8 +16,10 @@ from sar_sim.config import ArenaConfig
 from sar_sim.world import AXLE_HEIGHT, OBSTACLE_RGBA, VICTIM_RGBA, RobotState
 
 
-def odometry(state: RobotState, stamp: Time) -> Odometry:
-    msg = Odometry()
+def odometry(state: RobotState, stamp: Time, msg: Odometry | None = None) -> Odometry:
+    """Ground-truth odometry; fills ``msg`` if given (every field this sets is overwritten, so a
+    publisher may reuse one message: building an Odometry costs more than filling it)."""
+    msg = Odometry() if msg is None else msg
     msg.header.stamp = stamp
     msg.header.frame_id = names.FRAME_ODOM
     msg.child_frame_id = names.FRAME_BASE
@@ -31,8 +33,8 @@ def odometry(state: RobotState, stamp: Time) -> Odometry:
     return msg
 
 
-def victim_pose(xy: tuple[float, float], stamp: Time) -> PoseStamped:
-    msg = PoseStamped()
+def victim_pose(xy: tuple[float, float], stamp: Time, msg: PoseStamped | None = None) -> PoseStamped:
+    msg = PoseStamped() if msg is None else msg
     msg.header.stamp = stamp
     msg.header.frame_id = names.FRAME_ODOM
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = xy[0], xy[1], AXLE_HEIGHT

@@ -11,6 +11,7 @@ from collections import Counter
 from dataclasses import dataclass, replace
 
 import rclpy
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -54,10 +55,15 @@ class SimNodeConfig:
     camera_hz: float = 10.0  # realtime only: camera frames per simulated second
     watchdog_timeout: float = 1.0  # realtime only: s of sim time without a command before stopping
     status_period: float = 1.0  # s of wall time between status messages
+    # lockstep only: after a step, poll this long (wall s) for the next command before blocking
+    # (see SubscriptionWaiter.wait for why); 0 = always block. An idle node never polls.
+    command_poll_period: float = 0.005
 
     def __post_init__(self) -> None:
         if self.mode not in (LOCKSTEP, REALTIME):
             raise ValueError(f"mode must be '{LOCKSTEP}' or '{REALTIME}', got '{self.mode}'")
+        if not 0.0 <= self.command_poll_period <= COMMAND_WAIT_SEC:
+            raise ValueError(f"command_poll_period must be in [0, {COMMAND_WAIT_SEC}] s")
 
 
 def _int_range(low: int, high: int) -> list[IntegerRange]:
@@ -80,6 +86,10 @@ class SimNode(Node):
         self._last_command_ns = 0
         self._next_arena_index = 0
         self._create_interfaces()
+        # Reused every step: only stamps and poses change (see _publish_observation).
+        self._camera_info_msg = convert.camera_info(self._intrinsics, self._stamp())
+        self._clock_msg, self._image_msg = Clock(), Image()
+        self._odom_msg, self._victim_msg = Odometry(), PoseStamped()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._reset_world()
         self.create_timer(self.node_config.status_period, self._publish_status)
@@ -121,13 +131,17 @@ class SimNode(Node):
         physics_hz = self._declare("physics_hz", defaults.physics_hz, "physics steps per sim s",
                                    integer_range=_int_range(30, 2000))
         dynamic = self._declare("dynamic_obstacles", defaults.dynamic_obstacles, "boxes can be pushed")
+        poll = self._declare("command_poll_period", node_defaults.command_poll_period,
+                             "lockstep: wall s to poll for the next command after a step before blocking",
+                             floating_point_range=_float_range(0.0, COMMAND_WAIT_SEC))
         distinct = self._declare("distinct_wall_colours", defaults.distinct_wall_colours,
                                  "one colour per wall (a heading cue); false = all grey")
         sim_config = SimConfig(control_period=float(control_period), physics_hz=int(physics_hz),
                                image_width=int(width), image_height=int(height), horizontal_fov=float(fov),
                                dynamic_obstacles=bool(dynamic), distinct_wall_colours=bool(distinct),
                                arena=replace(arena, num_obstacles=int(obstacles)))
-        node_config = SimNodeConfig(mode=str(mode), real_time_factor=float(rtf), camera_hz=float(camera_hz))
+        node_config = SimNodeConfig(mode=str(mode), real_time_factor=float(rtf), camera_hz=float(camera_hz),
+                                    command_poll_period=float(poll))
         return sim_config, node_config
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -218,11 +232,9 @@ class SimNode(Node):
         return response
 
     # --- publishing ------------------------------------------------------------------------
-    def _stamp(self):  # noqa: ANN202 - builtin_interfaces/Time
-        nanoseconds = self._world.sim_time_ns
-        stamp = Clock().clock
-        stamp.sec, stamp.nanosec = nanoseconds // 1_000_000_000, nanoseconds % 1_000_000_000
-        return stamp
+    def _stamp(self) -> Time:
+        seconds, nanoseconds = divmod(self._world.sim_time_ns, 1_000_000_000)
+        return Time(sec=seconds, nanosec=nanoseconds)
 
     def _publish_observation(self) -> None:
         stamp = self._stamp()
@@ -233,17 +245,19 @@ class SimNode(Node):
                                     throttle_duration_sec=1.0)
             return
         # Order matters in lockstep, where the client waits for odom, victim_pose and image_raw
-        # before it sends the next command: /clock first (time advances before data carries its
-        # stamp), the poses before rendering (the client takes them while the camera renders), and
-        # image_raw last, so that a client may take the image as the end of the set.
-        clock = Clock()
-        clock.clock = stamp
-        self._clock_pub.publish(clock)
-        self._odom_pub.publish(convert.odometry(state, stamp))
-        self._victim_pub.publish(convert.victim_pose(self._world.victim_xy(), stamp))
+        # before it sends the next command, so everything before image_raw is on the step's
+        # critical path: /clock first (time advances before data carries its stamp), the poses
+        # before rendering (the client takes them while the camera renders), then image_raw, and
+        # camera_info last, while the client is already deciding its next command. A subscriber
+        # that wants a whole set waits for every topic it takes; none is a marker of the end.
+        self._clock_msg.clock = stamp
+        self._clock_pub.publish(self._clock_msg)
+        self._odom_pub.publish(convert.odometry(state, stamp, self._odom_msg))
+        self._victim_pub.publish(convert.victim_pose(self._world.victim_xy(), stamp, self._victim_msg))
         pixels = self._world.render()
-        self._info_pub.publish(convert.camera_info(self._intrinsics, stamp))
-        self._image_pub.publish(array_to_image(pixels, stamp, names.FRAME_CAMERA_OPTICAL))
+        self._image_pub.publish(array_to_image(pixels, stamp, names.FRAME_CAMERA_OPTICAL, self._image_msg))
+        self._camera_info_msg.header.stamp = stamp
+        self._info_pub.publish(self._camera_info_msg)
 
     def _publish_status(self) -> None:
         status = DiagnosticStatus(level=DiagnosticStatus.OK, name="sar_sim", message=self.node_config.mode)
@@ -264,9 +278,12 @@ def spin_lockstep(node: SimNode) -> None:
     executor.add_node(node)
     waiter = SubscriptionWaiter(node.context, node.command_subscriptions, node.services)
     next_executor_turn = 0.0
+    poll_sec = 0.0
     try:
         while node.context.ok():
-            waiter.spin_once(COMMAND_WAIT_SEC)
+            handled = waiter.spin_once(COMMAND_WAIT_SEC, poll_sec)
+            # Poll only while commands flow: after a wait that timed out, block.
+            poll_sec = node.node_config.command_poll_period if handled else 0.0
             now = time.monotonic()
             if waiter.service_ready or now >= next_executor_turn:
                 executor.spin_once(timeout_sec=0.0)

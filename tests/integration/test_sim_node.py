@@ -357,6 +357,22 @@ def test_lockstep_gives_one_observation_set_per_cmd_vel(sim: Sim) -> None:
     assert last["victim_pose"].header.frame_id == "odom"
 
 
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
+
+
+def test_lockstep_polls_for_commands_only_while_they_flow(sim: Sim) -> None:
+    """command_poll_period keeps the node hot between steps; an idle node must not spin."""
+    for _ in range(20):
+        sim.step(sim.cmd_vel, twist(0.05))
+    time.sleep(0.5)
+    before = _cpu_seconds(sim.proc.pid)
+    time.sleep(2.0)
+    idle_cpu = _cpu_seconds(sim.proc.pid) - before
+    assert idle_cpu < 0.4, f"idle lockstep sim_node used {idle_cpu:.2f} s of CPU in 2 s"
+
+
 def test_lockstep_gives_one_observation_set_per_wheel_velocities(sim: Sim) -> None:
     commands = [wheels(3.0, 3.0), wheels(-2.0, 2.0), wheels(0.0, 0.0), wheels(6.28, 5.0), wheels(1.0, 1.0)]
     _lockstep_run(sim, sim.wheel_velocities, commands, period_ns=500_000_000)
@@ -475,7 +491,7 @@ def test_malformed_commands_are_survived_and_counted(sim: Sim) -> None:
     sent = {"rejected_cmd_vel": 0, "rejected_wheel_velocities": 0, "clipped_cmd_vel": 0,
             "clipped_wheel_velocities": 0, "steps": 0}
     for burst in range(bursts):
-        images = sim.rec.mark()["image_raw"]
+        burst_mark = sim.rec.mark()
         for msg in BAD_CMD_VEL:
             sim.cmd_vel.publish(msg)
         for msg in BAD_WHEELS:
@@ -489,7 +505,8 @@ def test_malformed_commands_are_survived_and_counted(sim: Sim) -> None:
         sent["clipped_cmd_vel"] += twist_clipped
         sent["clipped_wheel_velocities"] += wheels_clipped
         sent["steps"] += 2
-        assert sim.rec.wait(lambda: len(sim.rec.msgs["image_raw"]) >= images + 2), \
+        # Every topic of both sets, so the next mark starts after them (image_raw is not the last).
+        assert sim.rec.wait_counts(burst_mark, 2), \
             f"burst {burst}: no observation\n" + sim.tail()
         assert sim.proc.poll() is None, sim.tail()
     malformed = sent["rejected_cmd_vel"] + sent["rejected_wheel_velocities"]

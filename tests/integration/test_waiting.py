@@ -6,6 +6,7 @@ agent_node); no simulator needed.
 
 from __future__ import annotations
 
+import threading
 import time
 
 import pytest
@@ -106,3 +107,45 @@ def test_a_waiter_needs_a_subscription() -> None:
     with ros_graph() as (context, _executor):
         with pytest.raises(ValueError, match="at least one subscription"):
             SubscriptionWaiter(context, [])
+
+
+def test_polling_takes_a_message_that_arrives_while_polling_and_keeps_the_timeout() -> None:
+    with ros_graph() as (context, executor):
+        node = Node("poll_probe", context=context)
+        received = []
+        sub = node.create_subscription(Int32, "polled", lambda m: received.append(m.data), qos.SENSOR_QOS,
+                                       callback_group=WaiterOnlyGroup())
+        publisher = node.create_publisher(Int32, "polled", qos.SENSOR_QOS)
+        waiter = SubscriptionWaiter(context, [sub])
+        wait_for_match(publisher)
+        # Nothing comes: polling 0.1 s is part of the 0.3 s timeout, not added to it.
+        start = time.monotonic()
+        assert waiter.spin_once(0.3, poll_sec=0.1) == 0
+        assert 0.25 <= time.monotonic() - start < 1.0
+        # A message sent by another thread while the waiter polls is taken by that same call.
+        sender = threading.Timer(0.02, lambda: publisher.publish(Int32(data=7)))
+        sender.start()
+        assert waiter.spin_once(5.0, poll_sec=2.0) == 1 and received == [7]
+        sender.join()
+
+
+def test_a_service_request_ends_polling_at_once() -> None:
+    with ros_graph() as (context, executor):
+        server = Node("poll_service_probe", context=context)
+        client_node = Node("poll_client_probe", context=context)
+        executor.add_node(client_node)
+        sub = server.create_subscription(Int32, "unused_polled", lambda _m: None, qos.SENSOR_QOS,
+                                         callback_group=WaiterOnlyGroup())
+        server.create_service(Trigger, "poke_polled", lambda _req, res: res)
+        waiter = SubscriptionWaiter(context, [sub], server.services)
+        client = client_node.create_client(Trigger, "poke_polled")
+        assert client.wait_for_service(timeout_sec=10.0)
+        client.call_async(Trigger.Request())
+        deadline = time.monotonic() + 5.0
+        while not waiter.service_ready:
+            assert time.monotonic() < deadline, "the request never woke the waiter"
+            start = time.monotonic()
+            assert waiter.spin_once(3.0, poll_sec=3.0) == 0
+            # Ends with the request (well before the 3 s), whether it saw it polling or blocked.
+            assert time.monotonic() - start < 2.0
+        server.destroy_node()
