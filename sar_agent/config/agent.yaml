@@ -16,6 +16,7 @@ sar_agent:
     reach_distance: 0.15
     learning_starts: -1
     gamma: -1.0
+    train_frequency: 0
     control_mode: lockstep
     control_period: 0.5
     command_topic: cmd_vel

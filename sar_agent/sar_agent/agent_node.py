@@ -82,6 +82,8 @@ class AgentNode(Node):
         learning_starts = self._declare("learning_starts", -1, "env steps before learning; -1 = preset",
                                         **_int(-1, 10_000_000))
         gamma = self._declare("gamma", -1.0, "discount factor; -1 = preset", **_float(-1.0, 1.0))
+        train_frequency = self._declare("train_frequency", 0, "env steps per gradient step; 0 = preset",
+                                        **_int(0, 1000))
         # Dynamically typed: `-p record:=off` arrives as YAML boolean false.
         record = self._declare("record", "light", "all | light (frames every frames_every-th training "
                                "episode and all evaluation) | eval_only | off", dynamic_typing=True)
@@ -117,6 +119,8 @@ class AgentNode(Node):
             overrides["learning_starts"] = int(learning_starts)
         if float(gamma) >= 0.0:
             overrides["gamma"] = float(gamma)
+        if int(train_frequency) > 0:
+            overrides["train_frequency"] = int(train_frequency)
         self.bag_folder = Path(bag_dir) if bag_dir else Path("bags") / run.output_dir.name / run.run_stem
         return run, env, overrides
 
