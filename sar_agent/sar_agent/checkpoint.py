@@ -83,6 +83,22 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     fsync_directory(path.parent)
 
 
+def remove_interrupted_saves(path: Path) -> list[Path]:
+    """Delete the hidden temp files of saves of ``path`` that never finished; returns them.
+
+    A kill between mkstemp and the clean-up of a failed save leaves ``.checkpoint.pt.*.tmp``
+    behind (up to one checkpoint's size each). They are never loaded; a run that starts again in
+    the same folder removes them, as the replay journal removes its own leftovers.
+    """
+    path = Path(path)
+    if not path.parent.is_dir():
+        return []
+    leftovers = sorted(path.parent.glob(f".{path.name}.*.tmp"))
+    for leftover in leftovers:
+        leftover.unlink(missing_ok=True)
+    return leftovers
+
+
 def load_checkpoint(path: Path) -> dict[str, Any]:
     """Load a checkpoint on CPU, refusing anything but tensors and plain containers."""
     payload = torch.load(Path(path), map_location="cpu", weights_only=True)

@@ -18,7 +18,7 @@ from typing import Any, Callable, NamedTuple, Protocol
 
 import numpy as np
 
-from sar_agent.checkpoint import load_checkpoint, save_checkpoint
+from sar_agent.checkpoint import load_checkpoint, remove_interrupted_saves, save_checkpoint
 from sar_agent.dqn import DQNConfig, DQNLearner, epsilon_at, make_config
 from sar_agent.replay import ReplayJournal
 
@@ -230,6 +230,9 @@ class Runner:
     def prepare(self) -> None:
         """Resume a training run from its checkpoint, or load the weights to evaluate."""
         path = self.run.output_dir / CHECKPOINT_NAME
+        if self.run.mode == TRAIN:
+            for leftover in remove_interrupted_saves(path):
+                self.log(f"removed {leftover.name}, left by an interrupted checkpoint save")
         if self.run.mode == TRAIN and path.exists():
             payload = load_checkpoint(path)
             self.learner.load_state_dict(payload["learner"], journal=self.journal)

@@ -21,6 +21,7 @@ from sar_agent.checkpoint import (
     generator_state,
     latest_checkpoint,
     load_checkpoint,
+    remove_interrupted_saves,
     replay_journal_dir,
     save_checkpoint,
     set_generator_state,
@@ -168,3 +169,18 @@ def test_layout_and_latest_checkpoint(tmp_path: Path) -> None:
     assert replay_journal_dir(tmp_path) == tmp_path / "replay"
     save_checkpoint(checkpoint_path(tmp_path), good_payload())
     assert latest_checkpoint(tmp_path) == tmp_path / "checkpoint.pt"
+
+
+def test_interrupted_saves_are_removed_and_nothing_else(tmp_path: Path) -> None:
+    path = checkpoint_path(tmp_path)
+    save_checkpoint(path, {"a": torch.zeros(2)})
+    leftovers = [tmp_path / f".checkpoint.pt.{tag}.tmp" for tag in ("abc123", "xyz789")]
+    for leftover in leftovers:
+        leftover.write_bytes(b"half a checkpoint")
+    other = tmp_path / ".segment.q1.tmp"  # the replay journal's own; not ours to remove
+    other.write_bytes(b"x")
+    assert remove_interrupted_saves(path) == sorted(leftovers)
+    assert not any(p.exists() for p in leftovers)
+    assert other.exists() and path.is_file()
+    assert load_checkpoint(path)["a"].shape == (2,)
+    assert remove_interrupted_saves(tmp_path / "missing" / "checkpoint.pt") == []

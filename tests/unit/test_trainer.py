@@ -181,10 +181,14 @@ def test_graceful_stop_then_resume_equals_uninterrupted(trained: dict[str, Any],
         first.should_stop = lambda: first.next_episode >= 2
         assert len(first.execute()) == 2
         assert not (tmp_path / "episodes_summary.json").exists()  # only a finished run is summarised
-        second = Runner(env, train_run(tmp_path), tiny_dqn(), log=lambda _line: None)
+        leftover = tmp_path / ".checkpoint.pt.killed.tmp"  # as a save killed mid-way leaves it
+        leftover.write_bytes(b"half a checkpoint")
+        lines: list[str] = []
+        second = Runner(env, train_run(tmp_path), tiny_dqn(), log=lines.append)
         records = second.execute()
     finally:
         env.close()
+    assert not leftover.exists() and any("removed .checkpoint.pt.killed.tmp" in line for line in lines)
     assert comparable(records) == comparable(trained["records"])
     final = trained["runner"].learner.online.state_dict()
     for name, tensor in second.learner.online.state_dict().items():
