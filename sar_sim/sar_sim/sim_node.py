@@ -79,15 +79,15 @@ class SimNode(Node):
         super().__init__(names.SIM_NODE_NAME)
         self.sim_config, self.node_config = self._declare_parameters()
         self._world = World(self.sim_config)
-        self._intrinsics = intrinsics(self.sim_config.image_width, self.sim_config.image_height,
-                                      self.sim_config.horizontal_fov)
         self.counters: Counter[str] = Counter()
         self._command = STOPPED
         self._last_command_ns = 0
         self._next_arena_index = 0
         self._create_interfaces()
         # Reused every step: only stamps and poses change (see _publish_observation).
-        self._camera_info_msg = convert.camera_info(self._intrinsics, self._stamp())
+        cfg = self.sim_config
+        camera = intrinsics(cfg.image_width, cfg.image_height, cfg.horizontal_fov)
+        self._camera_info_msg = convert.camera_info(camera, self._stamp())
         self._clock_msg, self._image_msg = Clock(), Image()
         self._odom_msg, self._victim_msg = Odometry(), PoseStamped()
         self.add_on_set_parameters_callback(self._on_set_parameters)
