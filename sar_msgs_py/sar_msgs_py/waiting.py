@@ -70,11 +70,11 @@ class SubscriptionWaiter:
             while True:
                 if self._wait_once(0):
                     return True
-                if self.service_ready or time.monotonic() >= poll_end:
+                if self.service_ready:
+                    return False
+                if time.monotonic() >= poll_end:
                     break
             timeout_sec = max(0.0, timeout_sec - poll_sec)
-            if self.service_ready:
-                return False
         return self._wait_once(max(0, int(timeout_sec * 1e9)))
 
     def _wait_once(self, timeout_ns: int) -> bool:
