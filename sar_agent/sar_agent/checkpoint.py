@@ -91,9 +91,7 @@ def remove_interrupted_saves(path: Path) -> list[Path]:
     the same folder removes them, as the replay journal removes its own leftovers.
     """
     path = Path(path)
-    if not path.parent.is_dir():
-        return []
-    leftovers = sorted(path.parent.glob(f".{path.name}.*.tmp"))
+    leftovers = sorted(path.parent.glob(f".{path.name}.*.tmp"))  # none if the folder does not exist
     for leftover in leftovers:
         leftover.unlink(missing_ok=True)
     return leftovers

@@ -233,13 +233,13 @@ class Runner:
         if self.run.mode == TRAIN:
             for leftover in remove_interrupted_saves(path):
                 self.log(f"removed {leftover.name}, left by an interrupted checkpoint save")
-        if self.run.mode == TRAIN and path.exists():
-            payload = load_checkpoint(path)
-            self.learner.load_state_dict(payload["learner"], journal=self.journal)
-            self.records = [EpisodeRecord(**row) for row in payload["records"]]
-            self.next_episode = int(payload["next_episode"])
-            self.log(f"resumed from {path} at episode {self.next_episode} "
-                     f"({len(self.learner.replay)} transitions in replay)")
+            if path.exists():
+                payload = load_checkpoint(path)
+                self.learner.load_state_dict(payload["learner"], journal=self.journal)
+                self.records = [EpisodeRecord(**row) for row in payload["records"]]
+                self.next_episode = int(payload["next_episode"])
+                self.log(f"resumed from {path} at episode {self.next_episode} "
+                         f"({len(self.learner.replay)} transitions in replay)")
         elif self.run.mode == EVAL:
             source = self.run.checkpoint or path
             if not source.exists():
