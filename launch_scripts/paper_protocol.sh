@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The paper's full protocol for one preset: train 400 episodes (8 parts of 50), then evaluate
-# 40 and 100 held-out arenas, plus the random agent; every step through the ROS graph.
+# 40 and 100 held-out arenas (the last weights, and best.pt when the preset validates), plus the
+# random agent; every step through the ROS graph.
 #   launch_scripts/paper_protocol.sh paper runs/paper      # or: strong runs/strong
 #   launch_scripts/paper_protocol.sh strong runs/strong_seed1 -p seed:=1   # extra -p: training only
 # Evaluation always uses the default held-out arenas (eval_seed 1000000), whatever the training seed.
@@ -15,4 +16,10 @@ start=$(date +%s)
 echo "training wall time: $(( $(date +%s) - start )) s" | tee "$out/train_wall_time.txt"
 "$py" "$here/sar_launch.py" eval --output-dir "$out" -p preset:="$preset" -p eval_episodes:=40
 "$py" "$here/sar_launch.py" eval --output-dir "$out" -p preset:="$preset" -p eval_episodes:=100
+if [ -f "$out/best.pt" ]; then  # the run validated (e.g. preset strong_validated): its best weights too
+  for episodes in 40 100; do
+    "$py" "$here/sar_launch.py" eval --output-dir "$out" -p preset:="$preset" -p eval_episodes:="$episodes" \
+      -p checkpoint:="$out/best.pt"
+  done
+fi
 "$py" "$here/sar_launch.py" random --output-dir "$out" -p eval_episodes:=40

@@ -45,7 +45,8 @@ def main(argv: list[str]) -> int:
         wall = minutes(float(wall.split()[0])) + " (ROS graph)" if wall else (
             minutes(train["wall_time_s"]) if train else "?")
         preset = run.name
-        for suffix, policy in (("", "greedy"), ("_eps0.05", "epsilon 0.05")):
+        for suffix, policy in (("", "greedy"), ("_best", "greedy, best.pt (validated)"),
+                               ("_eps0.05", "epsilon 0.05")):
             for episodes in (40, 100):
                 summary = load(run / f"eval_{episodes}{suffix}_summary.json")
                 if summary:
@@ -74,6 +75,14 @@ def main(argv: list[str]) -> int:
             shown = "-" if isinstance(minimum, float) and math.isnan(minimum) else f"{minimum:.0f}"
             print(f"| {part['first_episode']}-{part['first_episode'] + 49} | {part['episodes']} | "
                   f"{part['success_rate']:.0%} | {shown} | {paper[0]}% | {paper[1]} |")
+        if train.get("validation"):
+            print(f"\nValidation, `{run.name}` (greedy, after each part; best.pt = the row marked best):\n")
+            print("| after part | episodes | success rate | average steps | |")
+            print("|---|---|---|---|---|")
+            for entry in train["validation"]:
+                mark = "best" if entry["part"] == train["best_validation_part"] else ""
+                print(f"| {entry['part']} | {entry['episodes']} | {entry['success_rate']:.0%} | "
+                      f"{entry['average_steps']:.2f} | {mark} |")
     return 0
 
 

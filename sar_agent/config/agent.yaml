@@ -17,6 +17,7 @@ sar_agent:
     learning_starts: -1
     gamma: -1.0
     train_frequency: 0
+    validation_episodes: -1
     control_mode: lockstep
     control_period: 0.5
     command_topic: cmd_vel

@@ -84,6 +84,9 @@ class AgentNode(Node):
         gamma = self._declare("gamma", -1.0, "discount factor; -1 = preset", **_float(-1.0, 1.0))
         train_frequency = self._declare("train_frequency", 0, "env steps per gradient step; 0 = preset",
                                         **_int(0, 1000))
+        validation_episodes = self._declare("validation_episodes", -1, "greedy validation episodes after "
+                                            "each part (model selection, best.pt); -1 = preset",
+                                            **_int(-1, 100_000))
         # Dynamically typed: `-p record:=off` arrives as YAML boolean false.
         record = self._declare("record", "light", "all | light (frames every frames_every-th training "
                                "episode and all evaluation) | eval_only | off", dynamic_typing=True)
@@ -119,6 +122,8 @@ class AgentNode(Node):
             overrides["learning_starts"] = int(learning_starts)
         if float(gamma) >= 0.0:
             overrides["gamma"] = float(gamma)
+        if int(validation_episodes) >= 0:
+            overrides["validation_episodes"] = int(validation_episodes)
         if int(train_frequency) > 0:
             overrides["train_frequency"] = int(train_frequency)
         self.bag_folder = Path(bag_dir) if bag_dir else Path("bags") / run.output_dir.name / run.run_stem
@@ -157,6 +162,12 @@ def report(runner: Runner, log: Any) -> None:
         log("Table 1 (training): part | episodes | success rate | minimum steps")
         for row in per_part(records, runner.run.episodes_per_part):
             log(f"  {row['part'] + 1} | {row['episodes']} | {row['success_rate']:.0%} | {row['minimum_steps']}")
+        if runner.validations:
+            log("Validation (greedy, held-out validation arenas): part | episodes | success rate | average steps")
+            for entry in runner.validations:
+                log(f"  {entry['part']} | {entry['episodes']} | {entry['success_rate']:.0%} | "
+                    f"{entry['average_steps']:.2f}")
+            log(f"best.pt holds the weights of part {runner.best_validation['part']}")
     summary = summarize(records)
     log(f"Table 2 ({runner.run.mode}): episodes {summary['episodes']} | average steps "
         f"{summary['average_steps']:.2f} | success rate {summary['success_rate']:.0%} | "
@@ -189,8 +200,8 @@ def main(args: list[str] | None = None) -> int:
                         should_stop=lambda: not rclpy.ok())
         runner.execute()
         report(runner, log)
-        if len(runner.records) < node.run_config.episode_count:
-            code = 130  # shut down from outside before the episodes were done
+        if not runner.complete:
+            code = 130  # shut down from outside before the episodes (or validations) were done
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 130
     except Exception as error:  # noqa: BLE001 - report any failure as a clear line and a non-zero exit

@@ -80,6 +80,14 @@ class DQNConfig:
     # train_frequency env steps). Updates, batches and their order are those of a synchronous run,
     # so a run stays deterministic and resumable; only the actions see weights one update older.
     async_update: bool = False
+    # Model selection on held-out validation arenas (disjoint from training and evaluation): at the
+    # end of each part from validation_from_part (1-based) on, the greedy policy drives
+    # validation_episodes arenas and the best weights so far are kept as best.pt. Validation takes
+    # no random draw, replay write or update, so training follows exactly the run it would without.
+    # Why: greedy success of end-of-run weights varies far more than training curves show
+    # (README), so the last weights are a noisy pick among similar candidates.
+    validation_episodes: int = 0  # 0: no validation (the paper's protocol)
+    validation_from_part: int = 1
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -152,6 +160,10 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
         f"epsilon_decay_episodes must be in [0, episodes_per_part={cfg.episodes_per_part}], "
         f"got {cfg.epsilon_decay_episodes}",
     )
+    check(isinstance(cfg.validation_episodes, int) and cfg.validation_episodes >= 0,
+          f"validation_episodes must be an int >= 0, got {cfg.validation_episodes!r}")
+    check(isinstance(cfg.validation_from_part, int) and cfg.validation_from_part >= 1,
+          f"validation_from_part must be an int >= 1, got {cfg.validation_from_part!r}")
     check(cfg.torch_threads >= 1, f"torch_threads must be >= 1, got {cfg.torch_threads}")
     check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an int >= 0, got {cfg.seed!r}")
     return problems
@@ -214,6 +226,10 @@ PRESETS["strong"].update(frame_stack=2, async_update=True)
 # evaluated worse greedily (37.5 % on 40 held-out arenas, README) than two.
 PRESETS["strong_4frames"] = {**PRESETS["strong"], **_GAMMA_099, "frame_stack": 4}
 PRESETS["strong_gamma099"] = {**PRESETS["strong"], **_GAMMA_099}  # `strong` of the second session
+# The strong learner, plus model selection on 20 validation arenas after each of parts 4-8 (README,
+# Results): the same training run as `strong` (validation changes nothing in it), evaluated with the
+# best validated weights instead of the last ones.
+PRESETS["strong_validated"] = {**PRESETS["strong"], "validation_episodes": 20, "validation_from_part": 4}
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:

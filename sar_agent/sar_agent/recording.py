@@ -60,7 +60,8 @@ class EpisodeRecorder:
             if self._writer is None:
                 return
             self._writer.end_file()  # an episode that never ended (an exception) is closed as it is
-            self._episode, self._is_eval = episode, mode != "train"
+            # Validation episodes inside a training run are thinned like training ones.
+            self._episode, self._is_eval = episode, mode not in ("train", "validate")
             self._writer.begin_file(label=f"{mode} {episode}")
 
     def record(self, topic: str, msg: Any, stamp_ns: int) -> None:

@@ -18,13 +18,18 @@ from typing import Any, Callable, NamedTuple, Protocol
 
 import numpy as np
 
-from sar_agent.checkpoint import load_checkpoint, remove_interrupted_saves, save_checkpoint
+from sar_agent.checkpoint import (generator_state, load_checkpoint, remove_interrupted_saves, save_checkpoint,
+                                  set_generator_state)
 from sar_agent.dqn import DQNConfig, DQNLearner, epsilon_at, make_config
 from sar_agent.replay import ReplayJournal
 
 TRAIN, EVAL, RANDOM = "train", "eval", "random"
+VALIDATE = "validate"  # the mode of validation episodes inside a training run
 CHECKPOINT_NAME = "checkpoint.pt"
+BEST_NAME = "best.pt"  # the weights that did best in validation (DQNConfig.validation_episodes)
 EVAL_SEED_OFFSET = 1_000_000  # evaluation arenas come from a seed training never uses
+VALIDATION_SEED_OFFSET = 2_000_000  # nor evaluation
+EVAL_STEP_LIMIT = 400  # the paper's evaluation episodes
 
 
 @dataclass(frozen=True)
@@ -50,7 +55,7 @@ class RunConfig:
 
     @property
     def step_limit(self) -> int:
-        return self.max_steps or (1000 if self.mode == TRAIN else 400)
+        return self.max_steps or (1000 if self.mode == TRAIN else EVAL_STEP_LIMIT)
 
     @property
     def episode_count(self) -> int:
@@ -58,10 +63,15 @@ class RunConfig:
 
     @property
     def run_stem(self) -> str:
-        """Names this invocation's logs and bag: train, eval_40, eval_40_eps0.05, random_40."""
+        """Names this invocation's logs and bag: train, eval_40, eval_40_eps0.05, random_40.
+
+        Evaluating weights other than the run's checkpoint.pt adds their name: eval_40_best.
+        """
         if self.mode == TRAIN:
             return TRAIN
         stem = f"{self.mode}_{self.eval_episodes}"
+        if self.mode == EVAL and self.checkpoint is not None and self.checkpoint.stem != Path(CHECKPOINT_NAME).stem:
+            stem += f"_{self.checkpoint.stem}"
         return f"{stem}_eps{self.eval_epsilon:g}" if self.mode == EVAL and self.eval_epsilon > 0 else stem
 
     @property
@@ -69,6 +79,10 @@ class RunConfig:
         if self.mode == TRAIN:
             return self.seed
         return self.eval_seed if self.eval_seed >= 0 else self.seed + EVAL_SEED_OFFSET
+
+    @property
+    def validation_seed(self) -> int:
+        return self.seed + VALIDATION_SEED_OFFSET
 
 
 class FrameStack:
@@ -218,6 +232,8 @@ class Runner:
     log: Callable[[str], None] = print
     should_stop: Callable[[], bool] = lambda: False
     records: list[EpisodeRecord] = field(default_factory=list)
+    validation_records: list[EpisodeRecord] = field(default_factory=list)
+    validations: list[dict[str, float]] = field(default_factory=list)  # one summary per validated part
 
     def __post_init__(self) -> None:
         self.run.output_dir.mkdir(parents=True, exist_ok=True)
@@ -237,6 +253,8 @@ class Runner:
                 payload = load_checkpoint(path)
                 self.learner.load_state_dict(payload["learner"], journal=self.journal)
                 self.records = [EpisodeRecord(**row) for row in payload["records"]]
+                self.validation_records = [EpisodeRecord(**row) for row in payload.get("validation_records", [])]
+                self.validations = list(payload.get("validations", []))
                 self.next_episode = int(payload["next_episode"])
                 self.log(f"resumed from {path} at episode {self.next_episode} "
                          f"({len(self.learner.replay)} transitions in replay)")
@@ -252,8 +270,9 @@ class Runner:
         self.prepare()
         total, started = self.run.episode_count, time.perf_counter()
         done_at_start = self.next_episode
-        while self.next_episode < total and not self.should_stop():
-            record = self._run_episode(self.next_episode)
+        while not self.should_stop() and self._validate_if_due() and self.next_episode < total:
+            record = self._run_episode(self.next_episode, self.run.mode, self._epsilon(self.next_episode),
+                                       self.run.arena_seed, self.run.step_limit)
             self.records.append(record)
             self.next_episode += 1
             self._persist()
@@ -261,9 +280,14 @@ class Runner:
             done = self.next_episode - done_at_start
             eta = (time.perf_counter() - started) / done * (total - self.next_episode)
             self.log(format_episode(record, total, eta))
-        if self.next_episode >= total:
+        if self.complete:
             self.write_summary(sum(r.wall_time for r in self.records))
         return self.records
+
+    @property
+    def complete(self) -> bool:
+        """Every episode of the run done, and every validation due (a stop can come before either)."""
+        return self.next_episode >= self.run.episode_count and self._validation_due() is None
 
     def _epsilon(self, episode: int) -> float:
         if self.run.mode == TRAIN:
@@ -280,10 +304,10 @@ class Runner:
         action, q_values = self.learner.act(obs, epsilon)
         return action, [float(q) for q in q_values]
 
-    def _run_episode(self, episode: int) -> EpisodeRecord:
-        mode, training = self.run.mode, self.run.mode == TRAIN
-        epsilon = self._epsilon(episode)
-        options = {"arena_seed": self.run.arena_seed, "arena_index": episode, "max_steps": self.run.step_limit}
+    def _run_episode(self, episode: int, mode: str, epsilon: float, arena_seed: int, step_limit: int,
+                     part: int | None = None) -> EpisodeRecord:
+        training = mode == TRAIN
+        options = {"arena_seed": arena_seed, "arena_index": episode, "max_steps": step_limit}
         self.hooks.on_episode_start(mode, episode)  # first, so a recorder sees the reset too
         obs, info = self.env.reset(options=options)
         frames = FrameStack(self.learner.cfg.frame_stack if self.learner else 1)
@@ -329,10 +353,77 @@ class Runner:
             if last_loss is not None:
                 losses.append(last_loss)
         wall = time.perf_counter() - started
-        return EpisodeRecord(mode, episode // self.run.episodes_per_part, episode, steps, success,
-                             float(episode_return), epsilon, float(np.mean(losses)) if losses else math.nan,
-                             self.run.arena_seed, episode, steps / wall if wall > 0 else 0.0, wall,
-                             distance, timed_out)
+        return EpisodeRecord(mode, episode // self.run.episodes_per_part if part is None else part, episode,
+                             steps, success, float(episode_return), epsilon,
+                             float(np.mean(losses)) if losses else math.nan, arena_seed, episode,
+                             steps / wall if wall > 0 else 0.0, wall, distance, timed_out)
+
+    # --- validation (model selection) -----------------------------------------------------
+    def _validation_due(self) -> int | None:
+        """The 1-based part whose end is to be validated now, if any (not yet validated)."""
+        cfg, per_part_ = self.dqn, self.run.episodes_per_part
+        if self.run.mode != TRAIN or cfg.validation_episodes == 0 or self.next_episode == 0:
+            return None
+        if self.next_episode % per_part_ != 0:
+            return None
+        part = self.next_episode // per_part_
+        done = {int(v["part"]) for v in self.validations}
+        return part if part >= cfg.validation_from_part and part not in done else None
+
+    def _validate_if_due(self) -> bool:
+        """Validates the part just finished when due; False if stopped part-way (nothing is kept)."""
+        part = self._validation_due()
+        if part is None:
+            return True
+        # Validation must not move the training trajectory: the greedy policy still draws from
+        # act_rng (whether to explore), so its state is put back afterwards.
+        act_rng_state = generator_state(self.learner.act_rng)
+        try:
+            records = self._validation_episodes(part)
+        finally:
+            set_generator_state(self.learner.act_rng, act_rng_state)
+        if records is None:
+            return False
+        entry = {"part": part, **summarize(records)}
+        best = self.best_validation
+        improved = best is None or _validation_score(entry) >= _validation_score(best)
+        if improved:  # ties go to the later, longer-trained weights
+            self._save_best(entry)
+        self.validations.append(entry)
+        self.validation_records.extend(records)
+        self._persist(replay_changed=False)
+        self.log(f"[validate] part {part}: success {entry['success_rate']:.0%}, average steps "
+                 f"{entry['average_steps']:.2f} over {entry['episodes']} validation arenas; best so far: "
+                 f"part {(entry if improved else best)['part']}")
+        return True
+
+    def _validation_episodes(self, part: int) -> list[EpisodeRecord] | None:
+        count, records = self.dqn.validation_episodes, []
+        for index in range(count):
+            if self.should_stop():
+                return None
+            # The evaluation limit, unless the run sets its own (then it holds for validation too).
+            record = self._run_episode(index, VALIDATE, 0.0, self.run.validation_seed,
+                                       self.run.max_steps or EVAL_STEP_LIMIT, part=part - 1)
+            records.append(record)
+            self.hooks.on_episode_end(record)
+            self.log(format_episode(record, count, 0.0))
+        return records
+
+    @property
+    def best_validation(self) -> dict[str, float] | None:
+        """The validation summary of the weights in best.pt (the last of equally good ones)."""
+        best = None
+        for entry in self.validations:
+            if best is None or _validation_score(entry) >= _validation_score(best):
+                best = entry
+        return best
+
+    def _save_best(self, entry: dict[str, float]) -> None:
+        """best.pt: what evaluation needs (config and online weights) and why they were chosen."""
+        save_checkpoint(self.run.output_dir / BEST_NAME, {
+            "learner": {"config": self.learner.cfg.to_dict(), "online": self.learner.online.state_dict()},
+            "validation": dict(entry), "next_episode": self.next_episode})
 
     def _finish(self, transition: _Transition, training: bool) -> None:
         """Replay (when training) and the step hooks (live state, recorder) for one finished step."""
@@ -342,15 +433,21 @@ class Runner:
         self.hooks.on_step(transition.record)
 
     # --- persistence ----------------------------------------------------------------------
-    def _persist(self) -> None:
+    def _persist(self, replay_changed: bool = True) -> None:
+        """Checkpoint and logs; ``replay_changed=False`` after a validation, which stores nothing."""
         out = self.run.output_dir
         if self.run.mode == TRAIN:
             # Journal first, checkpoint second: a crash in between leaves a journal segment the
             # checkpoint does not reference, which restore ignores.
-            self.journal.flush(self.learner.replay, self.next_episode - 1)
+            if replay_changed:
+                self.journal.flush(self.learner.replay, self.next_episode - 1)
             save_checkpoint(out / CHECKPOINT_NAME, {
                 "learner": self.learner.state_dict(include_replay_storage=False),
-                "records": [asdict(r) for r in self.records], "next_episode": self.next_episode})
+                "records": [asdict(r) for r in self.records], "next_episode": self.next_episode,
+                "validation_records": [asdict(r) for r in self.validation_records],
+                "validations": self.validations})
+            if self.validation_records:
+                write_episode_log(out / "validation.csv", self.validation_records)
         write_episode_log(out / f"{self.log_stem}.csv", self.records)
 
     @property
@@ -365,8 +462,18 @@ class Runner:
                    "wall_time_s": wall_time, "table2": summarize(self.records)}
         if self.run.mode == TRAIN:
             summary["table1"] = per_part(self.records, self.run.episodes_per_part)
+            if self.validations:
+                summary["validation"] = self.validations
+                summary["best_validation_part"] = self.best_validation["part"]
+        elif self.run.mode == EVAL:
+            summary["checkpoint"] = str(self.run.checkpoint or self.run.output_dir / CHECKPOINT_NAME)
         path = self.run.output_dir / f"{self.log_stem}_summary.json"
         tmp = path.with_suffix(".json.tmp")
         tmp.write_text(json.dumps(summary, indent=2, default=float))
         os.replace(tmp, path)
         return summary
+
+
+def _validation_score(entry: dict[str, float]) -> tuple[float, float]:
+    """Higher is better: success rate first, then fewer steps."""
+    return entry["success_rate"], -entry["average_steps"]
