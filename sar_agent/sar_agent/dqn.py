@@ -226,12 +226,10 @@ PRESETS["strong"].update(frame_stack=2, async_update=True)
 # evaluated worse greedily (37.5 % on 40 held-out arenas, README) than two.
 PRESETS["strong_4frames"] = {**PRESETS["strong"], **_GAMMA_099, "frame_stack": 4}
 PRESETS["strong_gamma099"] = {**PRESETS["strong"], **_GAMMA_099}  # `strong` of the second session
-# A preset plus model selection on 20 validation arenas after each of parts 4-8 (README, Results):
-# the same training run as the preset's (validation changes nothing in it), evaluated with the best
-# validated weights instead of the last ones.
-_VALIDATION = {"validation_episodes": 20, "validation_from_part": 4}
-PRESETS["strong_validated"] = {**PRESETS["strong"], **_VALIDATION}
-PRESETS["paper_validated"] = {**PRESETS["paper"], **_VALIDATION}  # the paper's DQN and training run, likewise
+# The strong learner, plus model selection on 20 validation arenas after each of parts 4-8 (README,
+# Results): the same training run as `strong` (validation changes nothing in it), evaluated with the
+# best validated weights instead of the last ones.
+PRESETS["strong_validated"] = {**PRESETS["strong"], "validation_episodes": 20, "validation_from_part": 4}
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:

@@ -153,7 +153,6 @@ def test_validation_settings_are_checked_and_the_paper_does_not_validate() -> No
     assert make_config("paper").validation_episodes == 0 and make_config("strong").validation_episodes == 0
     validated = make_config("strong_validated")
     assert (validated.validation_episodes, validated.validation_from_part) == (20, 4)
-    # Apart from validation, strong_validated is strong and paper_validated paper: the same training runs.
-    for preset in ("strong", "paper"):
-        learner_fields = {k: v for k, v in PRESETS[f"{preset}_validated"].items() if not k.startswith("validation")}
-        assert learner_fields == PRESETS[preset]
+    # Apart from validation, strong_validated is strong: the same training run.
+    learner_fields = {k: v for k, v in PRESETS["strong_validated"].items() if not k.startswith("validation")}
+    assert learner_fields == PRESETS["strong"]
