@@ -143,17 +143,11 @@ class LockstepClient:
     def steps_per_second(self, steps: int) -> float:
         stamp = max(self._latest.values(), default=-1)
         start = time.perf_counter()
-        sleep_fraction = float(os.environ.get("SAR_BENCH_SLEEP", "0"))
-        last_period = 0.0
         for i in range(steps):
             if i % EPISODE_LENGTH == 0:
                 stamp = self._reset_to(i // EPISODE_LENGTH, stamp)
-            sent = time.perf_counter()
             self._command_pub.publish(self._twists[action_at(i)])
-            if sleep_fraction > 0 and last_period > 0:
-                time.sleep(sleep_fraction * last_period)
             stamp = self._wait_for_observation(stamp)
-            last_period = min(time.perf_counter() - sent, 0.01)
         return steps / (time.perf_counter() - start)
 
     def close(self) -> None:
