@@ -6,9 +6,9 @@ separate process (sim_node as a real process, the client here), and their ratio.
 Both sides drive the same arenas with the same action sequence (physics cost depends on contacts,
 so different arenas alone move the figure by 20 %), and they alternate in rounds so that a slow
 patch of this shared machine hits both: the ratio printed is the median of the per-round ratios.
-The client does what RosEnv does each step: publish a Twist, then take image_raw, odom and
-victim_pose (with the same stamp) through a SubscriptionWaiter, polling for up to RosEnv's
-observation_poll_period before it blocks (sim_node polls for commands likewise).
+The client is a RosEnv, as the agent uses it: each step publishes a Twist, then takes image_raw,
+odom and victim_pose of the next stamp (polling for up to observation_poll_period before it
+blocks; sim_node polls for commands likewise), converts them and updates the task.
 
     make benchmark            # or: .venv/bin/python benchmarks/bench_sim.py --steps 600 --rounds 5
 """
@@ -23,26 +23,23 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
 
 from sar_agent.ros_env import RosEnvConfig  # noqa: E402
-from sar_msgs_py.epuck import WheelSpeeds  # noqa: E402
+from sar_agent.task import ACTIONS  # noqa: E402
 from sar_sim.arena import generate_arena  # noqa: E402
 from sar_sim.config import SimConfig  # noqa: E402
 from sar_sim.world import World  # noqa: E402
 
-# A mix of the agent's actions (forward, arcs, turns) so contacts and turns are exercised.
-ACTIONS = (WheelSpeeds(6.28, 6.28), WheelSpeeds(3.14, 6.28), WheelSpeeds(6.28, 3.14),
-           WheelSpeeds(-1.57, 1.57), WheelSpeeds(1.57, -1.57))
 EPISODE_LENGTH = 200
 SEED = 0
 
 
-def action_at(step: int) -> WheelSpeeds:
-    return ACTIONS[(step // 3) % len(ACTIONS)]
+def action_at(step: int) -> int:
+    """The agent's actions in turn, three steps each (forward, arcs, turns: contacts and turning)."""
+    return (step // 3) % len(ACTIONS)
 
 
 def core_steps_per_second(steps: int) -> tuple[float, float]:
@@ -53,7 +50,7 @@ def core_steps_per_second(steps: int) -> tuple[float, float]:
     for i in range(steps):
         if i % EPISODE_LENGTH == 0:
             world.reset(generate_arena(config.arena, SEED, i // EPISODE_LENGTH))
-        world.step(action_at(i))
+        world.step(ACTIONS[action_at(i)].wheels)
         world.render()
     elapsed, cpu = time.perf_counter() - start, time.process_time() - start_cpu
     world.close()
@@ -61,28 +58,17 @@ def core_steps_per_second(steps: int) -> tuple[float, float]:
 
 
 class LockstepClient:
-    """A separate-process client of a real sim_node, stepping it the way RosEnv does."""
+    """A real ``RosEnv`` in this process stepping a real sim_node process: what the agent gets per step."""
 
     def __init__(self, sim_cpus: set[int] | None = None, client_poll: float = 0.0,
                  sim_poll: float | None = None) -> None:
         import rclpy
-        from geometry_msgs.msg import PoseStamped, Twist
-        from nav_msgs.msg import Odometry
-        from rcl_interfaces.srv import SetParameters
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
-        from rclpy.parameter import Parameter
-        from sensor_msgs.msg import Image
-        from std_srvs.srv import Trigger
 
-        from sar_msgs_py import names, qos
-        from sar_msgs_py.conversions import time_to_nanoseconds, wheel_speeds_to_twist
-        from sar_msgs_py.waiting import SubscriptionWaiter, WaiterOnlyGroup
+        from sar_agent.ros_env import RosEnv
 
-        self._rclpy, self._Parameter, self._Trigger = rclpy, Parameter, Trigger
-        self._SetParameters = SetParameters
-        self._stamp_ns = time_to_nanoseconds
-        self._poll_period = client_poll
+        self._rclpy = rclpy
         command = [str(Path(sys.executable).parent / "sim_node")]
         if sim_poll is not None:
             command += ["--ros-args", "-p", f"command_poll_period:={sim_poll}"]
@@ -91,63 +77,22 @@ class LockstepClient:
             os.sched_setaffinity(self.sim.pid, sim_cpus)  # before rclpy starts its threads there
         rclpy.init()
         self.node = Node("bench_client")
-        self._latest: dict[str, int] = {}
-        group = WaiterOnlyGroup()
-        subscriptions = [self.node.create_subscription(kind, topic, self._receiver(topic), qos.SENSOR_QOS,
-                                                       callback_group=group)
-                         for kind, topic in ((Image, names.TOPIC_IMAGE), (Odometry, names.TOPIC_ODOM),
-                                             (PoseStamped, names.TOPIC_VICTIM_POSE))]
-        self._waiter = SubscriptionWaiter(self.node.context, subscriptions)
-        self._command_pub = self.node.create_publisher(Twist, names.TOPIC_CMD_VEL, qos.COMMAND_QOS)
-        self._reset = self.node.create_client(Trigger, names.SERVICE_RESET)
-        self._set_parameters = self.node.create_client(SetParameters, f"{names.SIM_NODE_NAME}/set_parameters")
-        self._twists = {a: wheel_speeds_to_twist(a) for a in ACTIONS}
-        # Service responses only: observations never go through this executor.
+        self.env = RosEnv(self.node, RosEnvConfig(observation_poll_period=client_poll))
+        # RosEnv's service calls need the node spun elsewhere; observations never go through it.
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self.node)
         threading.Thread(target=self._executor.spin, daemon=True).start()
-        if not self._reset.wait_for_service(timeout_sec=30.0):
-            raise RuntimeError("sim_node did not come up")
-        while self._command_pub.get_subscription_count() == 0:
-            time.sleep(0.01)
-
-    def _receiver(self, topic: str) -> Any:
-        def receive(msg: Any) -> None:
-            self._latest[topic] = self._stamp_ns(msg.header.stamp)
-        return receive
-
-    def _wait_for_observation(self, after_ns: int) -> int:
-        start = time.monotonic()
-        deadline, poll_end = start + 5.0, start + self._poll_period
-        while len(self._latest) < 3 or min(self._latest.values()) <= after_ns \
-                or len(set(self._latest.values())) != 1:
-            now = time.monotonic()
-            if now > deadline:
-                raise RuntimeError(f"no complete observation after stamp {after_ns} within 5 s")
-            self._waiter.spin_once(0.1, max(0.0, poll_end - now))
-        return min(self._latest.values())
-
-    def _call(self, client: Any, request: Any) -> Any:
-        future = client.call_async(request)
-        while not future.done():
-            time.sleep(0.0005)
-        return future.result()
-
-    def _reset_to(self, arena_index: int, after_ns: int) -> int:
-        parameters = [self._Parameter("seed", value=SEED).to_parameter_msg(),
-                      self._Parameter("arena_index", value=arena_index).to_parameter_msg()]
-        self._call(self._set_parameters, self._SetParameters.Request(parameters=parameters))
-        self._call(self._reset, self._Trigger.Request())
-        return self._wait_for_observation(after_ns)
 
     def steps_per_second(self, steps: int) -> float:
-        stamp = max(self._latest.values(), default=-1)
         start = time.perf_counter()
         for i in range(steps):
             if i % EPISODE_LENGTH == 0:
-                stamp = self._reset_to(i // EPISODE_LENGTH, stamp)
-            self._command_pub.publish(self._twists[action_at(i)])
-            stamp = self._wait_for_observation(stamp)
+                # No step limit: episodes end here, every EPISODE_LENGTH steps, as on the core side.
+                self.env.reset(options={"arena_seed": SEED, "arena_index": i // EPISODE_LENGTH,
+                                        "max_steps": 10**9})
+            *_, info = self.env.step(action_at(i))
+            if info.get("timeout"):
+                raise RuntimeError("sim_node sent no observation within the timeout")
         return steps / (time.perf_counter() - start)
 
     def close(self) -> None:

@@ -1,0 +1,28 @@
+"""The benchmark scripts run end to end and print their figures (tiny sizes; no timing is asserted)."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+FIGURE = r"(\d+\.\d+)"
+
+
+def run_benchmark(script: str, *args: str) -> str:
+    done = subprocess.run([sys.executable, str(REPO / "benchmarks" / script), *args], env=dict(os.environ),
+                          capture_output=True, text=True, timeout=240, cwd=REPO)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-4000:]
+    return done.stdout
+
+
+def test_bench_sim_steps_a_real_sim_node_through_ros_env() -> None:
+    text = run_benchmark("bench_sim.py", "--steps", "30", "--rounds", "2")
+    assert len(re.findall(r"^round \d: core", text, re.MULTILINE)) == 2
+    core = float(re.search(rf"core world steps/s \(physics \+ render, defaults\):\s+{FIGURE}", text).group(1))
+    ros = float(re.search(rf"ROS lockstep steps/s \(separate client process\):\s+{FIGURE}", text).group(1))
+    ratio = float(re.search(rf"ratio ROS / core \(median of 2 rounds\):\s+{FIGURE}", text).group(1))
+    assert core > 0 and ros > 0 and ratio > 0
