@@ -355,9 +355,7 @@ class DQNLearner:
         self.target.requires_grad_(False)
         # The net act() uses: the online net itself, or (async_update) a copy refreshed when an update lands.
         self.actor = copy.deepcopy(self.online).requires_grad_(False) if cfg.async_update else self.online
-        # OpenMP's thread count is per thread: the worker sets its own, or it would use every core.
-        self._worker = ThreadPoolExecutor(1, thread_name_prefix="dqn-update", initializer=torch.set_num_threads,
-                                          initargs=(cfg.torch_threads,)) if cfg.async_update else None
+        self._worker: ThreadPoolExecutor | None = None  # async_update: started by the first update
         self._update_in_flight: Future[float] | None = None
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.learning_rate, eps=cfg.adam_eps)
         act_seed, replay_seed = np.random.SeedSequence(cfg.seed).spawn(2)
@@ -447,10 +445,10 @@ class DQNLearner:
             self.last_train_env_step = self.env_steps
             losses.append(self.settle())  # one update at a time, in order
             batch = self.replay.sample(self.cfg.batch_size)
-            if self._worker is None:
-                losses.append(self.train_step(batch))
+            if self.cfg.async_update:
+                self._update_in_flight = self._update_worker().submit(self.train_step, batch)
             else:
-                self._update_in_flight = self._worker.submit(self.train_step, batch)
+                losses.append(self.train_step(batch))
         # Counted in env steps and independent of training: a copy every
         # target_update_interval env steps, even if some calls were skipped.
         interval = self.cfg.target_update_interval
@@ -459,6 +457,14 @@ class DQNLearner:
             self.sync_target()
         landed = [loss for loss in losses if loss is not None]
         return float(np.mean(landed)) if landed else None
+
+    def _update_worker(self) -> ThreadPoolExecutor:
+        """The one worker thread of async_update; a learner that only acts (evaluation) never starts it."""
+        if self._worker is None:
+            # OpenMP's thread count is per thread: the worker sets its own, or it would use every core.
+            self._worker = ThreadPoolExecutor(1, thread_name_prefix="dqn-update", initializer=torch.set_num_threads,
+                                              initargs=(self.cfg.torch_threads,))
+        return self._worker
 
     def settle(self) -> float | None:
         """Waits for a background update (async_update), then acts with its weights; returns its loss.
