@@ -385,16 +385,16 @@ class Runner:
         if records is None:
             return False
         entry = {"part": part, **summarize(records)}
-        best = self.best_validation
-        improved = best is None or _validation_score(entry) >= _validation_score(best)
-        if improved:  # ties go to the later, longer-trained weights
-            self._save_best(entry)
         self.validations.append(entry)
         self.validation_records.extend(records)
+        best = self.best_validation
+        if best is entry:
+            self._save_best(entry)
         self._persist(replay_changed=False)
+        write_episode_log(self.run.output_dir / "validation.csv", self.validation_records)
         self.log(f"[validate] part {part}: success {entry['success_rate']:.0%}, average steps "
                  f"{entry['average_steps']:.2f} over {entry['episodes']} validation arenas; best so far: "
-                 f"part {(entry if improved else best)['part']}")
+                 f"part {best['part']}")
         return True
 
     def _validation_episodes(self, part: int) -> list[EpisodeRecord] | None:
@@ -446,8 +446,6 @@ class Runner:
                 "records": [asdict(r) for r in self.records], "next_episode": self.next_episode,
                 "validation_records": [asdict(r) for r in self.validation_records],
                 "validations": self.validations})
-            if self.validation_records:
-                write_episode_log(out / "validation.csv", self.validation_records)
         write_episode_log(out / f"{self.log_stem}.csv", self.records)
 
     @property
