@@ -43,8 +43,8 @@ MIN_IMAGE_SIDE = 17
 class DQNConfig:
     """All learner hyperparameters; counts are env steps unless named otherwise.
 
-    There is no frame_stack field: the paper uses a single frame, and a caller wanting
-    stacking can pass stacked images with image_shape=(H, W, 3*k).
+    Every field added after the first release has a default that keeps the earlier behaviour,
+    so checkpoints that predate it still resume (see DQNLearner._check_compatible).
     """
 
     preset: str
@@ -80,6 +80,12 @@ class DQNConfig:
     # train_frequency env steps). Updates, batches and their order are those of a synchronous run,
     # so a run stays deterministic and resumable; only the actions see weights one update older.
     async_update: bool = False
+    # Random-shift augmentation of the sampled minibatch (DrQ, Kostrikov et al. 2020; Yarats et al.
+    # 2021): each observation and next observation is edge-padded by this many pixels per side and
+    # cropped back at a random offset, the same offset for all stacked frames of one sample. It
+    # regularises a small pixel-based Q-network towards what a shift of a few pixels cannot
+    # change. Acting always sees the raw image. 0 = off (the paper).
+    augment_shift: int = 0
     # Model selection on held-out validation arenas (disjoint from training and evaluation): at the
     # end of each part from validation_from_part (1-based) on, the greedy policy drives
     # validation_episodes arenas and the best weights so far are kept as best.pt. Validation takes
@@ -164,6 +170,8 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
           f"validation_episodes must be an int >= 0, got {cfg.validation_episodes!r}")
     check(isinstance(cfg.validation_from_part, int) and cfg.validation_from_part >= 1,
           f"validation_from_part must be an int >= 1, got {cfg.validation_from_part!r}")
+    check(isinstance(cfg.augment_shift, int) and 0 <= cfg.augment_shift <= MIN_IMAGE_SIDE // 2,
+          f"augment_shift must be an int in [0, {MIN_IMAGE_SIDE // 2}], got {cfg.augment_shift!r}")
     check(cfg.torch_threads >= 1, f"torch_threads must be >= 1, got {cfg.torch_threads}")
     check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an int >= 0, got {cfg.seed!r}")
     return problems
@@ -230,6 +238,9 @@ PRESETS["strong_gamma099"] = {**PRESETS["strong"], **_GAMMA_099}  # `strong` of 
 # Results): the same training run as `strong` (validation changes nothing in it), evaluated with the
 # best validated weights instead of the last ones.
 PRESETS["strong_validated"] = {**PRESETS["strong"], "validation_episodes": 20, "validation_from_part": 4}
+# The strong learner on randomly shifted minibatches (DQNConfig.augment_shift): 2 pixels per side is
+# about DrQ's 4 of 84 on this 52x39 camera (one pixel is 0.016 rad of bearing).
+PRESETS["strong_augmented"] = {**PRESETS["strong"], "augment_shift": 2}
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:
@@ -335,6 +346,20 @@ def td_targets(
     return rewards + discounts * next_values
 
 
+def random_shift(images: torch.Tensor, pad: int, rng: np.random.Generator) -> torch.Tensor:
+    """Each uint8 N,H,W,C image edge-padded by ``pad`` pixels and cropped back to H,W at a random
+    offset in [0, 2*pad] per axis (DrQ's random shift); all channels of an image move together."""
+    if pad == 0:
+        return images
+    count, height, width, _ = images.shape
+    padded = np.pad(images.numpy(), ((0, 0), (pad, pad), (pad, pad), (0, 0)), mode="edge")
+    row_offsets, col_offsets = rng.integers(0, 2 * pad + 1, size=(2, count))
+    rows = row_offsets[:, None] + np.arange(height)  # N, H
+    cols = col_offsets[:, None] + np.arange(width)  # N, W
+    shifted = padded[np.arange(count)[:, None, None], rows[:, :, None], cols[:, None, :]]
+    return torch.from_numpy(shifted)
+
+
 class PendingStep(NamedTuple):
     """A step whose n-step return is still being accumulated."""
 
@@ -358,8 +383,10 @@ class DQNLearner:
         self._worker: ThreadPoolExecutor | None = None  # async_update: started by the first update
         self._update_in_flight: Future[float] | None = None
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.learning_rate, eps=cfg.adam_eps)
-        act_seed, replay_seed = np.random.SeedSequence(cfg.seed).spawn(2)
+        # Spawned children do not depend on how many are spawned: the third left the first two as they were.
+        act_seed, replay_seed, augment_seed = np.random.SeedSequence(cfg.seed).spawn(3)
         self.act_rng = np.random.default_rng(act_seed)
+        self.augment_rng = np.random.default_rng(augment_seed)  # draws only in train_step, one update at a time
         self.replay = ReplayBuffer(cfg.buffer_size, cfg.observation_shape, replay_seed)
         self.pending: deque[PendingStep] = deque()
         self.last_next_obs: np.ndarray | None = None
@@ -491,12 +518,14 @@ class DQNLearner:
         self.last_target_sync_env_step = self.env_steps
 
     def train_step(self, batch: ReplayBatch) -> float:
-        """Sample given: no_grad target, gather Q(s, a), loss, backward, clip, step."""
+        """Sample given: (augment), no_grad target, gather Q(s, a), loss, backward, clip, step."""
+        observations = random_shift(batch.observations, self.cfg.augment_shift, self.augment_rng)
+        next_observations = random_shift(batch.next_observations, self.cfg.augment_shift, self.augment_rng)
         with torch.no_grad():
-            next_q_target = self.target(batch.next_observations)
-            next_q_online = self.online(batch.next_observations) if self.cfg.double_q else next_q_target
+            next_q_target = self.target(next_observations)
+            next_q_online = self.online(next_observations) if self.cfg.double_q else next_q_target
             targets = td_targets(batch.rewards, batch.discounts, next_q_online, next_q_target, self.cfg.double_q)
-        q_taken = self.online(batch.observations).gather(1, batch.actions.unsqueeze(1)).squeeze(1)
+        q_taken = self.online(observations).gather(1, batch.actions.unsqueeze(1)).squeeze(1)
         if self.cfg.loss == "huber":
             loss = F.smooth_l1_loss(q_taken, targets)
         else:
@@ -527,6 +556,7 @@ class DQNLearner:
             "counters": self._counters(),
             "n_step": self._pending_state(),
             "act_rng": generator_state(self.act_rng),
+            "augment_rng": generator_state(self.augment_rng),
             "torch_rng": torch.get_rng_state(),
             "replay": self.replay.state_dict(include_storage=include_replay_storage),
         }
@@ -540,6 +570,8 @@ class DQNLearner:
             setattr(self, name, int(value))
         self._load_pending_state(state["n_step"])
         set_generator_state(self.act_rng, state["act_rng"])
+        if "augment_rng" in state:  # absent from checkpoints that predate augmentation (which never drew from it)
+            set_generator_state(self.augment_rng, state["augment_rng"])
         torch.set_rng_state(state["torch_rng"])
         self._load_replay_state(state["replay"], journal)
         self.load_online_weights(state["online"])
@@ -554,7 +586,10 @@ class DQNLearner:
     def _check_compatible(self, state: dict[str, Any]) -> None:
         if state.get("format_version") != STATE_FORMAT_VERSION:
             raise ValueError(f"state format {state.get('format_version')!r}, expected {STATE_FORMAT_VERSION}")
-        saved, current = state["config"], self.cfg.to_dict()
+        # A field added later is missing from older checkpoints; at its default it changes nothing.
+        defaults = {f.name: f.default for f in dataclasses.fields(DQNConfig) if f.default is not dataclasses.MISSING}
+        saved = {**{key: defaults[key] for key in defaults.keys() - state["config"].keys()}, **state["config"]}
+        current = self.cfg.to_dict()
         if saved != current:
             differences = [
                 f"{key}: checkpoint={saved.get(key)!r} current={current.get(key)!r}"

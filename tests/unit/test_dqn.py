@@ -21,6 +21,7 @@ from sar_agent.dqn import (
     describe_network,
     epsilon_at,
     make_config,
+    random_shift,
     td_targets,
 )
 from sar_agent.replay import ReplayBatch, ReplayJournal
@@ -84,7 +85,8 @@ def test_presets_match_their_definitions() -> None:
                 "epsilon_start", "epsilon_end", "episodes_per_part", "epsilon_decay_episodes", "image_shape")
     assert all(getattr(paper, name) == getattr(strong, name) for name in protocol)
     assert (paper.image_shape, paper.num_actions, paper.gamma, paper.frame_stack) == ((39, 52, 3), 5, 0.9, 1)
-    assert (strong.gamma, strong.frame_stack, strong.async_update) == (0.9, 2, True)
+    assert (strong.gamma, strong.frame_stack, strong.async_update, strong.augment_shift) == (0.9, 2, True, 0)
+    assert make_config("strong_augmented") == dataclasses.replace(strong, preset="strong_augmented", augment_shift=2)
 
 
 def test_earlier_variants_keep_the_configs_they_were_measured_with() -> None:
@@ -121,6 +123,8 @@ def test_make_config_overrides_and_rejects_unknowns() -> None:
         (dict(max_grad_norm=0.0), "max_grad_norm"),
         (dict(reward_scale=0.0), "reward_scale"),
         (dict(seed=-1), "seed"),
+        (dict(augment_shift=-1), "augment_shift"),
+        (dict(augment_shift=9), "augment_shift"),
     ],
 )
 def test_config_rejects_nonsense(override: dict[str, Any], message: str) -> None:
@@ -223,7 +227,8 @@ def fixed_batch(size: int = 32, num_actions: int = 5, shape: tuple[int, int, int
 
 @pytest.mark.parametrize("preset", sorted(PRESETS))
 def test_loss_falls_on_a_fixed_batch(preset: str) -> None:
-    learner = DQNLearner(small_config(preset, learning_rate=1e-3))
+    # Unshifted, so the batch stays fixed (augmentation has its own tests below).
+    learner = DQNLearner(small_config(preset, learning_rate=1e-3, augment_shift=0))
     batch = fixed_batch(shape=learner.cfg.observation_shape)  # stacked presets see k frames
     losses = [learner.train_step(batch) for _ in range(100)]
     assert losses[-1] < 0.2 * losses[0]
@@ -245,7 +250,7 @@ def test_td_targets_double_q_hand_case() -> None:
 
 @pytest.mark.parametrize("preset", sorted(PRESETS))
 def test_train_step_loss_matches_hand_computed_target(preset: str) -> None:
-    learner = DQNLearner(small_config(preset))
+    learner = DQNLearner(small_config(preset, augment_shift=0))  # the hand computation sees raw images
     batch = fixed_batch(8, shape=learner.cfg.observation_shape)
     with torch.no_grad():
         learner.sync_target()
@@ -373,7 +378,7 @@ def test_same_seed_gives_identical_actions_losses_and_weights() -> None:
     assert other_seed != record_first
 
 
-@pytest.mark.parametrize("preset, use_journal", [("strong", True), ("paper", False)])
+@pytest.mark.parametrize("preset, use_journal", [("strong", True), ("paper", False), ("strong_augmented", True)])
 def test_resume_from_checkpoint_is_bit_identical(tmp_path: Path, preset: str, use_journal: bool) -> None:
     cfg = small_config(preset)
     total_episodes, stop_after = range(12), 6
@@ -444,3 +449,51 @@ def test_async_update_acts_with_the_previous_update_until_it_lands() -> None:
         learner.observe(random_image((0, step)), 0, 1.0, random_image((0, step + 1)), False, False)
         learner.train_step_if_due()
         learner.state_dict()
+
+
+def test_random_shift_crops_the_edge_padded_image() -> None:
+    images = torch.from_numpy(np.stack([random_image(k, (6, 8, 6)) for k in range(64)]))
+    shifted = random_shift(images, 2, np.random.default_rng(0))
+    assert shifted.shape == images.shape and shifted.dtype == torch.uint8
+    padded = np.pad(images.numpy(), ((0, 0), (2, 2), (2, 2), (0, 0)), mode="edge")
+    offsets = set()
+    for k in range(len(images)):
+        # Exactly one offset reproduces the sample, with every channel (both stacked frames) moved alike.
+        matches = [(dy, dx) for dy in range(5) for dx in range(5)
+                   if np.array_equal(shifted[k].numpy(), padded[k, dy:dy + 6, dx:dx + 8])]
+        assert len(matches) == 1, k
+        offsets.add(matches[0])
+    assert len(offsets) > 15  # offsets spread over the 25 possible ones
+    assert torch.equal(random_shift(images, 0, np.random.default_rng(0)), images)
+    again = random_shift(images, 2, np.random.default_rng(0))
+    assert torch.equal(again, shifted)  # a seeded generator decides the shifts
+    flat = torch.full((4, 6, 8, 3), 77, dtype=torch.uint8)
+    assert torch.equal(random_shift(flat, 2, np.random.default_rng(1)), flat)  # nothing new enters
+
+
+def test_augmentation_changes_updates_only() -> None:
+    plain = DQNLearner(small_config("strong"))
+    augmented = DQNLearner(small_config("strong_augmented"))
+    assert (plain.cfg.augment_shift, augmented.cfg.augment_shift) == (0, 2)
+    batch = fixed_batch(shape=plain.cfg.observation_shape)
+    obs = random_image(3)
+    assert np.array_equal(plain.act(obs, 0.0)[1], augmented.act(obs, 0.0)[1])  # same init, raw image
+    before = copy.deepcopy(augmented.augment_rng.bit_generator.state)
+    assert plain.train_step(batch) != augmented.train_step(batch)
+    assert augmented.augment_rng.bit_generator.state != before
+    untouched = copy.deepcopy(plain.augment_rng.bit_generator.state)
+    plain.train_step(batch)
+    assert plain.augment_rng.bit_generator.state == untouched  # off: no draw at all
+
+
+def test_checkpoint_from_before_a_new_field_still_loads() -> None:
+    """A field added with a default (augment_shift) is missing from older checkpoints' configs."""
+    learner = DQNLearner(small_config("strong"))
+    feed_random_steps(learner, 30)
+    state = learner.state_dict()
+    del state["config"]["augment_shift"], state["augment_rng"]
+    resumed = DQNLearner(small_config("strong"))
+    resumed.load_state_dict(state)
+    assert weights_equal(resumed.online, learner.online)
+    with pytest.raises(ValueError, match="augment_shift: checkpoint=0 current=2"):
+        DQNLearner(small_config("strong_augmented")).load_state_dict(state)
