@@ -233,8 +233,22 @@ class RosEnv(gym.Env):
             raise TimeoutError(f"no observation after reset within {self.config.observation_timeout} s")
         self._tracker = EpisodeTracker(task_for_episode(self.task_config, options), observation.robot_pose[:2],
                                        observation.victim_xy)
+        self._wait_for_command_subscriber()
         self._awaited_after_ns = self.stamp_ns = observation.stamp_ns
         return observation.image, self._info(observation)
+
+    def _wait_for_command_subscriber(self) -> None:
+        """Until the simulator's (or robot's) command subscription is matched: reliable QoS only
+        delivers to matched readers, so an earlier command would be lost and lockstep would sit out
+        a whole observation timeout. Discovery matches each endpoint on its own, so seeing the
+        simulator's observations does not imply that it already sees our publisher."""
+        deadline = time.monotonic() + self.config.service_timeout
+        while self._command_pub.get_subscription_count() == 0:
+            self._check_running()
+            if time.monotonic() >= deadline:
+                raise TimeoutError(f"nothing subscribes to {self._command_pub.topic_name} after "
+                                   f"{self.config.service_timeout} s (is sim_node running?)")
+            time.sleep(0.005)
 
     def step_async(self, action: int) -> None:
         if self._tracker is None:

@@ -229,7 +229,7 @@ class FakeSimulator:
 
     HEIGHT, WIDTH = 39, 52
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, listens: bool = True) -> None:
         self.node, self.mode, self.stamp_ns, self.x = node, "bad", 1_000_000_000, 0.9
         node.declare_parameter("seed", 0)
         node.declare_parameter("arena_index", -1)
@@ -237,7 +237,8 @@ class FakeSimulator:
         self.odom_pub = node.create_publisher(Odometry, names.TOPIC_ODOM, qos.SENSOR_QOS)
         self.victim_pub = node.create_publisher(PoseStamped, names.TOPIC_VICTIM_POSE, qos.SENSOR_QOS)
         node.create_service(Trigger, names.SERVICE_RESET, self.on_reset)
-        node.create_subscription(Twist, names.TOPIC_CMD_VEL, self.on_command, qos.COMMAND_QOS)
+        if listens:  # False: a simulator that never takes commands
+            node.create_subscription(Twist, names.TOPIC_CMD_VEL, self.on_command, qos.COMMAND_QOS)
 
     def connected(self) -> bool:
         return all(p.get_subscription_count() > 0 for p in (self.image_pub, self.odom_pub, self.victim_pub))
@@ -330,6 +331,17 @@ def test_malformed_input_is_counted_and_the_step_times_out_cleanly() -> None:
         assert "timeout" not in info and not truncated and not terminated
         assert reward == pytest.approx(100.0 * (last_distance - info["distance"]))
         assert env.counters["observation_timeouts"] == 1
+
+
+def test_reset_fails_clearly_when_nothing_takes_commands() -> None:
+    """Observations arrive but nobody subscribes to cmd_vel: reset says so instead of every step timing out."""
+    with ros_graph() as (context, executor):
+        fake = FakeSimulator(add_node(context, executor, names.SIM_NODE_NAME, "/deaf"), listens=False)
+        env = RosEnv(add_node(context, executor, "agent_probe", "/deaf"),
+                     RosEnvConfig(observation_timeout=0.5, service_timeout=1.0))
+        assert wait_until(fake.connected), "RosEnv never subscribed to the fake simulator"
+        with pytest.raises(TimeoutError, match="nothing subscribes to /deaf/cmd_vel after 1.0 s"):
+            env.reset(options={"arena_seed": 0, "arena_index": 0})
 
 
 def test_shutdown_while_waiting_ends_the_step_at_once() -> None:
