@@ -398,7 +398,7 @@ class Runner:
         return True
 
     def _validation_episodes(self, part: int) -> list[EpisodeRecord] | None:
-        count, records = self.dqn.validation_episodes, []
+        count, records, started = self.dqn.validation_episodes, [], time.perf_counter()
         for index in range(count):
             if self.should_stop():
                 return None
@@ -407,7 +407,7 @@ class Runner:
                                        self.run.max_steps or EVAL_STEP_LIMIT, part=part - 1)
             records.append(record)
             self.hooks.on_episode_end(record)
-            self.log(format_episode(record, count, 0.0))
+            self.log(format_episode(record, count, (time.perf_counter() - started) / (index + 1) * (count - index - 1)))
         return records
 
     @property
