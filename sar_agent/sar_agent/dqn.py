@@ -70,6 +70,13 @@ class DQNConfig:
     loss: Literal["mse", "huber"]
     max_grad_norm: float | None
     reward_scale: float = 1.0  # rewards are multiplied by this before being stored
+    # A cost per step, in the task's reward units, that the learner subtracts from every reward
+    # before scaling (the env's reward, logs and live state stay the paper's eq. 3). Habitat's
+    # PointNav reward (Savva et al. 2019) adds such a slack to the same distance-progress reward.
+    # Why: with the progress reward alone a greedy loop (stuck against a box, turning in place) is
+    # worth 0, and a detour round a box can be worth less than that within a 0.9 horizon; with a
+    # cost the loop is worth -step_cost / (1 - gamma) and any way on beats it. 0 = off (the paper).
+    step_cost: float = 0.0
     epsilon_start: float = 1.0
     epsilon_end: float = 0.1
     episodes_per_part: int = 50
@@ -158,6 +165,7 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
         math.isfinite(cfg.reward_scale) and cfg.reward_scale > 0,
         f"reward_scale must be finite and > 0, got {cfg.reward_scale}",
     )
+    check(math.isfinite(cfg.step_cost) and cfg.step_cost >= 0, f"step_cost must be finite and >= 0, got {cfg.step_cost}")
     check(0.0 <= cfg.epsilon_start <= 1.0, f"epsilon_start must be in [0, 1], got {cfg.epsilon_start}")
     check(0.0 <= cfg.epsilon_end <= 1.0, f"epsilon_end must be in [0, 1], got {cfg.epsilon_end}")
     check(cfg.episodes_per_part >= 1, f"episodes_per_part must be >= 1, got {cfg.episodes_per_part}")
@@ -241,6 +249,10 @@ PRESETS["strong_validated"] = {**PRESETS["strong"], "validation_episodes": 20, "
 # The strong learner on randomly shifted minibatches (DQNConfig.augment_shift): 2 pixels per side is
 # about DrQ's 4 of 84 on this 52x39 camera (one pixel is 0.016 rad of bearing).
 PRESETS["strong_augmented"] = {**PRESETS["strong"], "augment_shift": 2}
+# The strong learner with a cost of 0.5 per step (DQNConfig.step_cost): 0.5 is 8 % of the largest
+# progress reward of one step (6.5: 0.065 m at full speed, times 100), so a loop is worth -5, the
+# reward of 5 cm of progress.
+PRESETS["strong_slack"] = {**PRESETS["strong"], "step_cost": 0.5}
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:
@@ -366,7 +378,7 @@ class PendingStep(NamedTuple):
 
     obs: np.ndarray
     action: int
-    reward: float  # already multiplied by reward_scale
+    reward: float  # already less step_cost and multiplied by reward_scale
 
 
 class DQNLearner:
@@ -426,7 +438,8 @@ class DQNLearner:
         self._check_obs(next_obs, "next_obs")
         if not 0 <= action < self.cfg.num_actions:
             raise ValueError(f"action {action} outside [0, {self.cfg.num_actions})")
-        self.pending.append(PendingStep(np.array(obs, dtype=np.uint8), int(action), float(reward) * self.cfg.reward_scale))
+        learned_reward = (float(reward) - self.cfg.step_cost) * self.cfg.reward_scale
+        self.pending.append(PendingStep(np.array(obs, dtype=np.uint8), int(action), learned_reward))
         self.last_next_obs = np.array(next_obs, dtype=np.uint8)
         self.env_steps += 1
         if terminated:

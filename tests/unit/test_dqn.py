@@ -87,6 +87,8 @@ def test_presets_match_their_definitions() -> None:
     assert (paper.image_shape, paper.num_actions, paper.gamma, paper.frame_stack) == ((39, 52, 3), 5, 0.9, 1)
     assert (strong.gamma, strong.frame_stack, strong.async_update, strong.augment_shift) == (0.9, 2, True, 0)
     assert make_config("strong_augmented") == dataclasses.replace(strong, preset="strong_augmented", augment_shift=2)
+    assert make_config("strong_slack") == dataclasses.replace(strong, preset="strong_slack", step_cost=0.5)
+    assert (paper.step_cost, strong.step_cost) == (0.0, 0.0)
 
 
 def test_earlier_variants_keep_the_configs_they_were_measured_with() -> None:
@@ -125,6 +127,8 @@ def test_make_config_overrides_and_rejects_unknowns() -> None:
         (dict(seed=-1), "seed"),
         (dict(augment_shift=-1), "augment_shift"),
         (dict(augment_shift=9), "augment_shift"),
+        (dict(step_cost=-0.1), "step_cost"),
+        (dict(step_cost=math.inf), "step_cost"),
     ],
 )
 def test_config_rejects_nonsense(override: dict[str, Any], message: str) -> None:
@@ -210,6 +214,19 @@ def test_one_step_with_reward_scale() -> None:
     assert stored_transitions(learner) == [
         (1, 3, pytest.approx(0.5), 2, pytest.approx(learner.cfg.gamma)),
         (2, 4, pytest.approx(-0.1), 3, 0.0),
+    ]
+
+
+def test_step_cost_is_subtracted_before_scaling_in_n_step_returns() -> None:
+    learner = DQNLearner(small_config("strong_slack", n_step=2))  # step_cost 0.5, reward_scale 0.1
+    gamma = learner.cfg.gamma
+    learner.observe(image(1), 0, 5.0, image(2), terminated=False, truncated=False)
+    learner.observe(image(2), 1, 0.0, image(3), terminated=False, truncated=False)
+    learner.observe(image(3), 2, 2.0, image(4), terminated=True, truncated=False)
+    assert stored_transitions(learner) == [
+        (1, 0, pytest.approx(0.45 - 0.05 * gamma), 3, pytest.approx(gamma**2)),
+        (2, 1, pytest.approx(-0.05 + 0.15 * gamma), 4, 0.0),
+        (3, 2, pytest.approx(0.15), 4, 0.0),
     ]
 
 
