@@ -250,8 +250,8 @@ PRESETS["strong_validated"] = {**PRESETS["strong"], "validation_episodes": 20, "
 # about DrQ's 4 of 84 on this 52x39 camera (one pixel is 0.016 rad of bearing).
 PRESETS["strong_augmented"] = {**PRESETS["strong"], "augment_shift": 2}
 # The strong learner with a cost of 0.5 per step (DQNConfig.step_cost): 0.5 is 8 % of the largest
-# progress reward of one step (6.5: 0.065 m at full speed, times 100), so a loop is worth -5, the
-# reward of 5 cm of progress.
+# progress reward of one step (6.3: the 6.3 cm of a forward step, times 100), so a loop is worth
+# -5 at gamma 0.9, the reward of 5 cm of progress.
 PRESETS["strong_slack"] = {**PRESETS["strong"], "step_cost": 0.5}
 
 
