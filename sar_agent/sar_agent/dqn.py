@@ -165,7 +165,8 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
         math.isfinite(cfg.reward_scale) and cfg.reward_scale > 0,
         f"reward_scale must be finite and > 0, got {cfg.reward_scale}",
     )
-    check(math.isfinite(cfg.step_cost) and cfg.step_cost >= 0, f"step_cost must be finite and >= 0, got {cfg.step_cost}")
+    check(math.isfinite(cfg.step_cost) and cfg.step_cost >= 0,
+          f"step_cost must be finite and >= 0, got {cfg.step_cost}")
     check(0.0 <= cfg.epsilon_start <= 1.0, f"epsilon_start must be in [0, 1], got {cfg.epsilon_start}")
     check(0.0 <= cfg.epsilon_end <= 1.0, f"epsilon_end must be in [0, 1], got {cfg.epsilon_end}")
     check(cfg.episodes_per_part >= 1, f"episodes_per_part must be >= 1, got {cfg.episodes_per_part}")
