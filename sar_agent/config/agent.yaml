@@ -21,6 +21,7 @@ sar_agent:
     control_mode: lockstep
     control_period: 0.5
     command_topic: cmd_vel
+    reset_mode: service
     observation_timeout: 5.0
     observation_poll_period: 0.01
     image_width: 52

@@ -100,6 +100,8 @@ class AgentNode(Node):
         control_period = self._declare("control_period", e.control_period, "s per action in realtime mode",
                                        **_float(0.01, 10.0))
         command_topic = self._declare("command_topic", e.command_topic, "cmd_vel | wheel_velocities")
+        reset_mode = self._declare("reset_mode", e.reset_mode, "service (sim_node builds each arena) | manual "
+                                   "(a real robot: reset waits for a call of ~/episode_ready)")
         timeout = self._declare("observation_timeout", e.observation_timeout, "s before a step is given up",
                                 **_float(0.01, 600.0))
         poll = self._declare("observation_poll_period", e.observation_poll_period,
@@ -112,7 +114,8 @@ class AgentNode(Node):
                         checkpoint=Path(checkpoint) if checkpoint else None)
         env = RosEnvConfig(image_width=int(width), image_height=int(height), mode=str(control_mode),
                            control_period=float(control_period), command_topic=str(command_topic),
-                           observation_timeout=float(timeout), observation_poll_period=float(poll))
+                           observation_timeout=float(timeout), observation_poll_period=float(poll),
+                           reset_mode=str(reset_mode))
         overrides: dict[str, Any] = {"preset": str(preset), "seed": int(seed),
                                      "image_shape": (int(height), int(width), 3),
                                      "episodes_per_part": int(per_part_),

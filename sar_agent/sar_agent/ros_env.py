@@ -35,9 +35,12 @@ from sar_agent.task import ACTIONS, EpisodeTracker, TaskConfig
 from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import MessageError, image_to_array, pose_to_xy_yaw, time_to_nanoseconds, \
     wheel_speeds_to_twist
+from sar_msgs_py.epuck import WheelSpeeds
 from sar_msgs_py.waiting import SubscriptionWaiter, WaiterOnlyGroup
 
 LOCKSTEP, REALTIME = "lockstep", "realtime"
+SERVICE_RESET_MODE, MANUAL_RESET_MODE = "service", "manual"
+STOPPED = WheelSpeeds(0.0, 0.0)
 # Called with every message the env receives or sends, for a recorder: (topic, message, stamp_ns).
 MessageTap = Callable[[str, Any, int], None]
 
@@ -55,6 +58,10 @@ class RosEnvConfig:
     observation_poll_period: float = 0.01
     service_timeout: float = 10.0  # s of wall time for the simulator's reset/parameter services
     sim_node: str = names.SIM_NODE_NAME  # whose seed/arena_index parameters pick the arena
+    # service: sim_node builds the episode's arena (reset service, seed/arena_index parameters).
+    # manual: a real robot; reset stops it and waits until someone repositions it and calls the
+    # agent's ~/episode_ready service (std_srvs/Trigger), then takes the next observation.
+    reset_mode: str = SERVICE_RESET_MODE
 
     def __post_init__(self) -> None:
         if self.mode not in (LOCKSTEP, REALTIME):
@@ -63,6 +70,9 @@ class RosEnvConfig:
             raise ValueError(f"command_topic must be cmd_vel or wheel_velocities, got '{self.command_topic}'")
         if self.observation_timeout <= 0 or self.service_timeout <= 0 or self.control_period <= 0:
             raise ValueError("timeouts and control_period must be positive")
+        if self.reset_mode not in (SERVICE_RESET_MODE, MANUAL_RESET_MODE):
+            raise ValueError(f"reset_mode must be '{SERVICE_RESET_MODE}' or '{MANUAL_RESET_MODE}', "
+                             f"got '{self.reset_mode}'")
         if not 0.0 <= self.observation_poll_period <= 1.0:
             raise ValueError(f"observation_poll_period must be in [0, 1] s, got {self.observation_poll_period}")
 
@@ -97,6 +107,7 @@ class RosEnv(gym.Env):
         self._awaited_after_ns = -1
         self._awaited_from_ns = 0
         self._arena = (0, 0)
+        self._waiting_for_ready = False
         self.stamp_ns = 0  # sim time of the latest observation returned (not in info: see DirectEnv)
         self._create_interfaces()
 
@@ -115,6 +126,16 @@ class RosEnv(gym.Env):
         self._command_pub = node.create_publisher(command_type, cfg.command_topic, qos.COMMAND_QOS)
         self._reset_client = node.create_client(Trigger, names.SERVICE_RESET)
         self._parameter_client = node.create_client(SetParameters, f"{cfg.sim_node}/set_parameters")
+        self._episode_ready = threading.Event()
+        if cfg.reset_mode == MANUAL_RESET_MODE:  # served by the node's background executor
+            self._ready_service = node.create_service(Trigger, names.SERVICE_EPISODE_READY, self._on_episode_ready)
+
+    def _on_episode_ready(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success = self._waiting_for_ready
+        response.message = "episode starts" if response.success else "not waiting for a reset: ignored"
+        if response.success:
+            self._episode_ready.set()
+        return response
 
     def _reject(self, topic: str, error: Exception) -> None:
         self.counters[f"rejected_{topic}"] += 1
@@ -222,12 +243,10 @@ class RosEnv(gym.Env):
               ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self._arena = self._arenas.choose(seed, options)
-        self._select_arena(*self._arena)
-        response = self._call(self._reset_client, Trigger.Request(), "reset")
-        if not response.success:
-            raise RuntimeError(f"simulator reset failed: {response.message}")
-        match = re.search(r"stamp_ns=(\d+)", response.message)
-        first_stamp = int(match.group(1)) if match else 0
+        if self.config.reset_mode == MANUAL_RESET_MODE:
+            first_stamp = self._wait_for_manual_reset()
+        else:
+            first_stamp = self._reset_simulator()
         observation = self._wait_for(lambda o: o.stamp_ns >= first_stamp, self.config.observation_timeout)
         if observation is None:
             raise TimeoutError(f"no observation after reset within {self.config.observation_timeout} s")
@@ -236,6 +255,38 @@ class RosEnv(gym.Env):
         self._wait_for_command_subscriber()
         self._awaited_after_ns = self.stamp_ns = observation.stamp_ns
         return observation.image, self._info(observation)
+
+    def _reset_simulator(self) -> int:
+        """Builds the chosen arena in sim_node; returns the stamp of its first observation."""
+        self._select_arena(*self._arena)
+        response = self._call(self._reset_client, Trigger.Request(), "reset")
+        if not response.success:
+            raise RuntimeError(f"simulator reset failed: {response.message}")
+        match = re.search(r"stamp_ns=(\d+)", response.message)
+        return int(match.group(1)) if match else 0
+
+    def _wait_for_manual_reset(self) -> int:
+        """Stops the robot and waits for ~/episode_ready; returns the stamp the episode starts after
+        (observations older than the call show the robot before it was put in place)."""
+        self._publish_command(STOPPED)
+        self._episode_ready.clear()
+        self._waiting_for_ready = True
+        service = self.node.resolve_service_name(names.SERVICE_EPISODE_READY, only_expand=True)
+        logger, reminder_at = self.node.get_logger(), 0.0
+        try:
+            while not self._episode_ready.wait(0.1):
+                self._check_running()
+                if time.monotonic() >= reminder_at:
+                    logger.info(f"reset: put the robot in place, then call {service} (std_srvs/srv/Trigger)")
+                    reminder_at = time.monotonic() + 30.0
+        finally:
+            self._waiting_for_ready = False
+        # What queued up while the robot was carried shows it before it was in place: take it all,
+        # and start after the newest stamp seen so far.
+        while self._waiter.take_all():
+            pass
+        seen = [*self._partial, *([self._latest.stamp_ns] if self._latest is not None else [])]
+        return max(seen) + 1 if seen else 0
 
     def _wait_for_command_subscriber(self) -> None:
         """Until the simulator's (or robot's) command subscription is matched: reliable QoS only
@@ -255,19 +306,21 @@ class RosEnv(gym.Env):
             raise RuntimeError("reset() must be called before step()")
         if not self.action_space.contains(action):
             raise ValueError(f"action {action!r} is not in {self.action_space}")
-        wheels = ACTIONS[int(action)].wheels
+        latest = self._latest.stamp_ns if self._latest is not None else 0
+        self._awaited_from_ns = latest + int(round(self.config.control_period * 1e9))
+        self._publish_command(ACTIONS[int(action)].wheels)
+
+    def _publish_command(self, wheels: WheelSpeeds) -> None:
         if self.config.command_topic == names.TOPIC_CMD_VEL:
             command = wheel_speeds_to_twist(wheels)
         else:
             command = Float64MultiArray(data=[wheels.left, wheels.right])
-        latest = self._latest.stamp_ns if self._latest is not None else 0
-        self._awaited_from_ns = latest + int(round(self.config.control_period * 1e9))
         try:
             self._command_pub.publish(command)
         except Exception:  # RCLError once the context is shut down (Ctrl-C): not a failure
             self._check_running()
             raise
-        self._emit(self.config.command_topic, command, latest)
+        self._emit(self.config.command_topic, command, self._latest.stamp_ns if self._latest is not None else 0)
 
     def step_wait(self) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._tracker is None:

@@ -20,6 +20,8 @@ TOPIC_WHEEL_VELOCITIES = "wheel_velocities"  # std_msgs/msg/Float64MultiArray [l
 
 # Services.
 SERVICE_RESET = "reset"  # std_srvs/srv/Trigger
+# The agent's own (node-private): with reset_mode manual, "the robot is in place, start the episode".
+SERVICE_EPISODE_READY = "~/episode_ready"  # std_srvs/srv/Trigger
 
 # Agent outputs (live state for plots and recorders).
 TOPIC_AGENT_STEP = "agent/step"  # diagnostic_msgs/msg/DiagnosticArray, one per control step

@@ -231,6 +231,7 @@ class FakeSimulator:
 
     def __init__(self, node: Node, listens: bool = True) -> None:
         self.node, self.mode, self.stamp_ns, self.x = node, "bad", 1_000_000_000, 0.9
+        self.commands: list[Twist] = []
         node.declare_parameter("seed", 0)
         node.declare_parameter("arena_index", -1)
         self.image_pub = node.create_publisher(Image, names.TOPIC_IMAGE, qos.SENSOR_QOS)
@@ -250,6 +251,7 @@ class FakeSimulator:
         return response
 
     def on_command(self, msg: Twist) -> None:
+        self.commands.append(msg)
         self.stamp_ns += 500_000_000
         if self.mode == "silent":
             return
@@ -342,6 +344,47 @@ def test_reset_fails_clearly_when_nothing_takes_commands() -> None:
         assert wait_until(fake.connected), "RosEnv never subscribed to the fake simulator"
         with pytest.raises(TimeoutError, match="nothing subscribes to /deaf/cmd_vel after 1.0 s"):
             env.reset(options={"arena_seed": 0, "arena_index": 0})
+
+
+def test_manual_reset_stops_the_robot_and_starts_after_episode_ready() -> None:
+    """reset_mode manual (a real robot): reset stops the robot, waits for ~/episode_ready, and starts
+    from an observation newer than all that queued up while the robot was being carried."""
+    with ros_graph() as (context, executor):
+        fake = FakeSimulator(add_node(context, executor, names.SIM_NODE_NAME, "/manual"))
+        fake.mode = "silent"
+        env = RosEnv(add_node(context, executor, "agent_probe", "/manual"),
+                     RosEnvConfig(reset_mode="manual", service_timeout=10.0))
+        ready = add_node(context, executor, "operator", "/manual").create_client(
+            Trigger, "/manual/agent_probe/episode_ready")
+        assert wait_until(fake.connected) and ready.wait_for_service(timeout_sec=10.0)
+        assert not ready.call(Trigger.Request(), timeout_sec=10.0).success  # no reset waiting: ignored
+
+        outcome: dict[str, object] = {}
+        resetting = threading.Thread(target=lambda: outcome.update(info=env.reset()[1]))
+        resetting.start()
+        assert wait_until(lambda: len(fake.commands) == 1), "no stop command"
+        assert (fake.commands[0].linear.x, fake.commands[0].angular.z) == (0.0, 0.0)
+        for _ in range(3):  # the robot being carried into place
+            fake.stamp_ns += 500_000_000
+            fake.publish_good()
+        carried_until = fake.stamp_ns
+        time.sleep(0.3)
+        assert resetting.is_alive(), "reset did not wait for episode_ready"
+        assert ready.call(Trigger.Request(), timeout_sec=10.0).success
+        fake.x = 0.7
+        deadline = time.monotonic() + 10.0
+        while resetting.is_alive() and time.monotonic() < deadline:  # the robot streams, as a real one does
+            fake.stamp_ns += 500_000_000
+            fake.publish_good()
+            resetting.join(0.05)
+        assert not resetting.is_alive()
+        assert env.stamp_ns > carried_until
+        assert outcome["info"]["distance"] == pytest.approx(math.hypot(0.7 + 0.7, 0.5 + 0.7))
+
+
+def test_reset_mode_is_checked() -> None:
+    with pytest.raises(ValueError, match="reset_mode must be 'service' or 'manual'"):
+        RosEnvConfig(reset_mode="by_hand")
 
 
 def test_shutdown_while_waiting_ends_the_step_at_once() -> None:
