@@ -268,7 +268,7 @@ class RosEnv(gym.Env):
     def _wait_for_manual_reset(self) -> int:
         """Stops the robot and waits for ~/episode_ready; returns the stamp the episode starts after
         (observations older than the call show the robot before it was put in place)."""
-        self._publish_command(STOPPED)
+        self._publish_command(STOPPED, self._latest_stamp_ns)
         self._episode_ready.clear()
         self._waiting_for_ready = True
         service = self.node.resolve_service_name(names.SERVICE_EPISODE_READY, only_expand=True)
@@ -306,11 +306,16 @@ class RosEnv(gym.Env):
             raise RuntimeError("reset() must be called before step()")
         if not self.action_space.contains(action):
             raise ValueError(f"action {action!r} is not in {self.action_space}")
-        latest = self._latest.stamp_ns if self._latest is not None else 0
+        latest = self._latest_stamp_ns
         self._awaited_from_ns = latest + int(round(self.config.control_period * 1e9))
-        self._publish_command(ACTIONS[int(action)].wheels)
+        self._publish_command(ACTIONS[int(action)].wheels, latest)
 
-    def _publish_command(self, wheels: WheelSpeeds) -> None:
+    @property
+    def _latest_stamp_ns(self) -> int:
+        return self._latest.stamp_ns if self._latest is not None else 0
+
+    def _publish_command(self, wheels: WheelSpeeds, stamp_ns: int) -> None:
+        """Sends one command; the recorder files it under ``stamp_ns``, the observation it answers."""
         if self.config.command_topic == names.TOPIC_CMD_VEL:
             command = wheel_speeds_to_twist(wheels)
         else:
@@ -320,7 +325,7 @@ class RosEnv(gym.Env):
         except Exception:  # RCLError once the context is shut down (Ctrl-C): not a failure
             self._check_running()
             raise
-        self._emit(self.config.command_topic, command, self._latest.stamp_ns if self._latest is not None else 0)
+        self._emit(self.config.command_topic, command, stamp_ns)
 
     def step_wait(self) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._tracker is None:
