@@ -254,6 +254,10 @@ PRESETS["strong_augmented"] = {**PRESETS["strong"], "augment_shift": 2}
 # progress reward of one step (6.3: the 6.3 cm of a forward step, times 100), so a loop is worth
 # -5 at gamma 0.9, the reward of 5 cm of progress.
 PRESETS["strong_slack"] = {**PRESETS["strong"], "step_cost": 0.5}
+# The strong learner on 5-step returns instead of 3 (seventh session): data-efficient Rainbow (van
+# Hasselt et al. 2019) found longer multi-step targets the main gain at ~100 k steps, and a loop is
+# then worth 0.9^5 = 0.59 of the best action's value instead of 0.73.
+PRESETS["strong_nstep5"] = {**PRESETS["strong"], "n_step": 5}
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:

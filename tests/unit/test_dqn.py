@@ -88,6 +88,7 @@ def test_presets_match_their_definitions() -> None:
     assert (strong.gamma, strong.frame_stack, strong.async_update, strong.augment_shift) == (0.9, 2, True, 0)
     assert make_config("strong_augmented") == dataclasses.replace(strong, preset="strong_augmented", augment_shift=2)
     assert make_config("strong_slack") == dataclasses.replace(strong, preset="strong_slack", step_cost=0.5)
+    assert make_config("strong_nstep5") == dataclasses.replace(strong, preset="strong_nstep5", n_step=5)
     assert (paper.step_cost, strong.step_cost) == (0.0, 0.0)
 
 
