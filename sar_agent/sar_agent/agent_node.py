@@ -177,6 +177,10 @@ def report(runner: Runner, log: Any) -> None:
         f"minimum steps {summary['minimum_steps']}")
 
 
+def _console_log(message: str) -> None:
+    print(f"[{names.AGENT_NODE_NAME}] {message}", file=sys.stderr, flush=True)
+
+
 def spin_quietly(executor: SingleThreadedExecutor) -> None:
     """The background spin: a shutdown from outside ends it without a traceback."""
     try:
@@ -201,8 +205,14 @@ def main(args: list[str] | None = None) -> int:
         log("learner config:\n" + dqn.describe())
         runner = Runner(node.env, node.run_config, dqn, hooks=node, log=log,
                         should_stop=lambda: not rclpy.ok())
-        runner.execute()
-        report(runner, log)
+        try:
+            runner.execute()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            report(runner, _console_log)  # Ctrl-C mid-step: the tables of the episodes done so far
+            raise
+        # After Ctrl-C the context is gone and the node's logger cannot publish to /rosout (rcl
+        # prints "publisher's context is invalid" for every line): the tables go to stderr alone.
+        report(runner, log if node.context.ok() else _console_log)
         if not runner.complete:
             code = 130  # shut down from outside before the episodes (or validations) were done
     except (KeyboardInterrupt, ExternalShutdownException):

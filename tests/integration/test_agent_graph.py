@@ -443,6 +443,8 @@ def test_launcher_forwards_sigint_and_leaves_a_loadable_checkpoint(tmp_path: Pat
     assert not any(alive(pid) for pid in nodes)
     assert "sar_launch: interrupted" in output
     assert "agent failed" not in output, output[-4000:]  # Ctrl-C is not a failure of the agent
+    # The tables of the episodes done so far, without rcl errors from logging after shutdown.
+    assert "Table 2 (train)" in output and "rosout" not in output, output[-4000:]
 
     payload = load_checkpoint(out / "checkpoint.pt")
     rows = csv_rows(out / "episodes.csv")
