@@ -21,7 +21,7 @@ from rclpy.node import Node
 from sar_agent.bag import RecordPolicy
 from sar_agent.dqn import PRESETS, make_config
 from sar_agent.recording import EpisodeRecorder
-from sar_agent.ros_env import RosEnv, RosEnvConfig
+from sar_agent.ros_env import RosEnv, RosEnvConfig, publish
 from sar_agent.task import TaskConfig
 from sar_agent.trainer import EpisodeRecord, Runner, RunConfig, StepRecord, per_part, summarize
 from sar_msgs_py import names, qos
@@ -142,7 +142,7 @@ class AgentNode(Node):
                   "q_values": ",".join(f"{q:.5f}" for q in record.q_values),
                   "distance": f"{record.distance:.5f}"}
         msg = _status(names.STEP_STATUS_NAME, names.STEP_KEYS, values, record.stamp_ns)
-        self._step_pub.publish(msg)
+        publish(self._step_pub, msg, self.context)  # Ctrl-C in a terminal reaches the agent mid-step
         self.recorder.record(names.TOPIC_AGENT_STEP, msg, record.stamp_ns)
 
     def on_episode_end(self, record: EpisodeRecord) -> None:
@@ -153,7 +153,7 @@ class AgentNode(Node):
                   "steps_per_second": f"{record.steps_per_second:.2f}", "wall_time": f"{record.wall_time:.3f}"}
         stamp_ns = self.env.stamp_ns  # the episode's last observation
         msg = _status(names.EPISODE_STATUS_NAME, names.EPISODE_KEYS, values, stamp_ns)
-        self._episode_pub.publish(msg)
+        publish(self._episode_pub, msg, self.context)  # Ctrl-C in a terminal reaches the agent mid-step
         self.recorder.record(names.TOPIC_AGENT_EPISODE, msg, stamp_ns)
         self.recorder.end_episode()
 
@@ -205,16 +205,18 @@ def main(args: list[str] | None = None) -> int:
         log("learner config:\n" + dqn.describe())
         runner = Runner(node.env, node.run_config, dqn, hooks=node, log=log,
                         should_stop=lambda: not rclpy.ok())
+        interrupted = False
         try:
             runner.execute()
         except (KeyboardInterrupt, ExternalShutdownException):
-            report(runner, _console_log)  # Ctrl-C mid-step: the tables of the episodes done so far
-            raise
-        # After Ctrl-C the context is gone and the node's logger cannot publish to /rosout (rcl
-        # prints "publisher's context is invalid" for every line): the tables go to stderr alone.
-        report(runner, log if node.context.ok() else _console_log)
-        if not runner.complete:
-            code = 130  # shut down from outside before the episodes (or validations) were done
+            interrupted = True  # Ctrl-C mid-step: still the tables of the episodes done so far
+        stopped = interrupted or not runner.complete  # shut down from outside before the end
+        # After Ctrl-C the node's logger cannot publish to /rosout (rcl prints "publisher's context
+        # is invalid" for every line), even while the context still reads ok during its shutdown:
+        # the tables go to stderr alone.
+        report(runner, _console_log if stopped else log)
+        if stopped:
+            code = 130
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 130
     except Exception as error:  # noqa: BLE001 - report any failure as a clear line and a non-zero exit

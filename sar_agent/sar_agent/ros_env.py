@@ -45,6 +45,17 @@ STOPPED = WheelSpeeds(0.0, 0.0)
 MessageTap = Callable[[str, Any, int], None]
 
 
+def publish(publisher: Any, msg: Any, context: Any) -> None:
+    """``publisher.publish(msg)``; failing on a shut-down context (Ctrl-C) is a shutdown
+    (``ExternalShutdownException``), not an ``RCLError`` failure of the node."""
+    try:
+        publisher.publish(msg)
+    except Exception:
+        if not context.ok():
+            raise ExternalShutdownException() from None
+        raise
+
+
 @dataclass(frozen=True)
 class RosEnvConfig:
     image_width: int = 52
@@ -320,11 +331,7 @@ class RosEnv(gym.Env):
             command = wheel_speeds_to_twist(wheels)
         else:
             command = Float64MultiArray(data=[wheels.left, wheels.right])
-        try:
-            self._command_pub.publish(command)
-        except Exception:  # RCLError once the context is shut down (Ctrl-C): not a failure
-            self._check_running()
-            raise
+        publish(self._command_pub, command, self.node.context)
         self._emit(self.config.command_topic, command, stamp_ns)
 
     def step_wait(self) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:

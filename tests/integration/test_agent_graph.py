@@ -44,7 +44,7 @@ from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import DQNLearner
 from sar_agent.envs import DirectEnv
 from sar_agent.replay import ReplayJournal
-from sar_agent.ros_env import RosEnv, RosEnvConfig
+from sar_agent.ros_env import RosEnv, RosEnvConfig, publish
 from sar_agent.trainer import EVAL_SEED_OFFSET, config_from_state
 from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import array_to_image, seconds_to_time, yaw_to_quaternion
@@ -407,6 +407,16 @@ def test_shutdown_while_waiting_ends_the_step_at_once() -> None:
         finally:
             timer.join()
         assert env.counters["observation_timeouts"] == 0
+
+
+def test_publishing_after_shutdown_is_a_shutdown_not_a_failure() -> None:
+    """The agent's live-state publishers, like its command publisher, meet Ctrl-C mid-step."""
+    with ros_graph() as (context, executor):
+        publisher = add_node(context, executor, "agent_probe", "/late").create_publisher(Twist, "late", 10)
+        publish(publisher, Twist(), context)
+        rclpy.shutdown(context=context)
+        with pytest.raises(ExternalShutdownException):
+            publish(publisher, Twist(), context)
 
 
 # --- (4) Ctrl-C at the launcher ------------------------------------------------------------------
