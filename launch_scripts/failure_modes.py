@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Replays a run's checkpoint greedily in-process (DirectEnv, no ROS) on the held-out arenas and
-says how each episode ended (sar_agent.failures: reached, pushing, turning, pinned, wandering).
+says how each episode ended (sar_agent.failures: reached, pushing, turning, pinned, wandering)
+and how many of its steps left the robot stuck (sar_agent.task.stalled).
 
     .venv/bin/python launch_scripts/failure_modes.py runs/strong            # 40 arenas of seed 1000000
     .venv/bin/python launch_scripts/failure_modes.py runs/strong --episodes 100
@@ -18,17 +19,21 @@ from pathlib import Path
 from sar_agent.dqn import DQNLearner, make_config
 from sar_agent.envs import DirectEnv
 from sar_agent.failures import REACHED, classify_episode, count_modes
+from sar_agent.task import stalled
 from sar_agent.trainer import CHECKPOINT_NAME, EVAL, EVAL_SEED_OFFSET, FrameStack, RunConfig, learner_from_checkpoint
 
 STEP_LIMIT = RunConfig(mode=EVAL).step_limit  # the paper's evaluation limit (400)
 
 
-def replay_episode(env: DirectEnv, learner: DQNLearner, arena_seed: int, index: int) -> tuple[str, int, float]:
+def replay_episode(env: DirectEnv, learner: DQNLearner, arena_seed: int, index: int
+                   ) -> tuple[str, int, float, int]:
+    """(failure mode, steps, final distance, stalled steps) of one greedy episode."""
     obs, info = env.reset(options={"arena_seed": arena_seed, "arena_index": index, "max_steps": STEP_LIMIT})
     frames = FrameStack(learner.cfg.frame_stack)
     observation = frames.reset(obs)
     actions: list[int] = []
     positions: list[tuple[float, float]] = []
+    pose, stalled_steps = info["pose"], 0
     terminated = truncated = False
     while not (terminated or truncated):
         action, _ = learner.act(observation, 0.0)
@@ -36,7 +41,10 @@ def replay_episode(env: DirectEnv, learner: DQNLearner, arena_seed: int, index: 
         observation = frames.push(obs)
         actions.append(action)
         positions.append(info["pose"][:2])
-    return classify_episode(bool(info["success"]), actions, positions), len(actions), float(info["distance"])
+        stalled_steps += stalled(pose, info["pose"])
+        pose = info["pose"]
+    mode = classify_episode(bool(info["success"]), actions, positions)
+    return mode, len(actions), float(info["distance"]), stalled_steps
 
 
 def main(argv: list[str]) -> int:
@@ -47,18 +55,21 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     learner = learner_from_checkpoint(args.run / CHECKPOINT_NAME, make_config("paper"))
     env = DirectEnv()
-    modes = []
+    modes, total_steps, total_stalled = [], 0, 0
     try:
         for index in range(args.episodes):
-            mode, steps, distance = replay_episode(env, learner, args.eval_seed, index)
+            mode, steps, distance, stalled_steps = replay_episode(env, learner, args.eval_seed, index)
             modes.append(mode)
-            print(f"arena {index:3d}: {mode:9s} steps {steps:3d} final distance {distance:.2f} m")
+            total_steps, total_stalled = total_steps + steps, total_stalled + stalled_steps
+            print(f"arena {index:3d}: {mode:9s} steps {steps:3d} stalled {stalled_steps:3d} "
+                  f"final distance {distance:.2f} m")
     finally:
         env.close()
     counts = count_modes(modes)
     print(f"{args.run} (preset {learner.cfg.preset}, gamma {learner.cfg.gamma:g}), {args.episodes} arenas of seed "
           f"{args.eval_seed}: " + ", ".join(f"{mode} {n}" for mode, n in counts.items()))
-    print(f"success rate {counts[REACHED] / max(1, args.episodes):.1%}")
+    print(f"success rate {counts[REACHED] / max(1, args.episodes):.1%}; stalled steps {total_stalled} of "
+          f"{total_steps} ({total_stalled / max(1, total_steps):.1%})")
     return 0
 
 

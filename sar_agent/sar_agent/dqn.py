@@ -77,6 +77,13 @@ class DQNConfig:
     # worth 0, and a detour round a box can be worth less than that within a 0.9 horizon; with a
     # cost the loop is worth -step_cost / (1 - gamma) and any way on beats it. 0 = off (the paper).
     step_cost: float = 0.0
+    # A cost, in the task's reward units, subtracted (like step_cost) only from the steps after which
+    # the robot neither moved nor turned (task.stalled, from the poses in odom). Why: half the greedy
+    # failures are one action pushing against a box, often one outside the camera's 48 deg view, and
+    # the progress reward makes that loop worth 0, about what a detour is worth within a 0.9 horizon;
+    # with the cost the loop is worth -stall_penalty / (1 - gamma) and the TD targets of the rare
+    # stuck states stand out. The env's reward, logs and live state stay eq. 3. 0 = off (the paper).
+    stall_penalty: float = 0.0
     epsilon_start: float = 1.0
     epsilon_end: float = 0.1
     episodes_per_part: int = 50
@@ -167,6 +174,8 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
     )
     check(math.isfinite(cfg.step_cost) and cfg.step_cost >= 0,
           f"step_cost must be finite and >= 0, got {cfg.step_cost}")
+    check(math.isfinite(cfg.stall_penalty) and cfg.stall_penalty >= 0,
+          f"stall_penalty must be finite and >= 0, got {cfg.stall_penalty}")
     check(0.0 <= cfg.epsilon_start <= 1.0, f"epsilon_start must be in [0, 1], got {cfg.epsilon_start}")
     check(0.0 <= cfg.epsilon_end <= 1.0, f"epsilon_end must be in [0, 1], got {cfg.epsilon_end}")
     check(cfg.episodes_per_part >= 1, f"episodes_per_part must be >= 1, got {cfg.episodes_per_part}")
@@ -258,6 +267,10 @@ PRESETS["strong_slack"] = {**PRESETS["strong"], "step_cost": 0.5}
 # Hasselt et al. 2019) found longer multi-step targets the main gain at ~100 k steps, and a loop is
 # then worth 0.9^5 = 0.59 of the best action's value instead of 0.73.
 PRESETS["strong_nstep5"] = {**PRESETS["strong"], "n_step": 5}
+# The strong learner with a cost of 2 for each step that left the robot stuck (DQNConfig.stall_penalty,
+# eighth session): a third of a free forward step's progress (6.3), so a stuck loop is worth -20 at
+# gamma 0.9, the reward of 20 cm of progress, while a brief bump costs little.
+PRESETS["strong_stall"] = {**PRESETS["strong"], "stall_penalty": 2.0}
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:
@@ -437,13 +450,16 @@ class DQNLearner:
         next_obs: np.ndarray,
         terminated: bool,
         truncated: bool,
+        stalled: bool = False,
     ) -> None:
-        """Feed one env transition; n-step transitions go to replay when complete."""
+        """Feed one env transition; n-step transitions go to replay when complete. ``stalled``: the
+        robot neither moved nor turned in it (task.stalled), which costs ``stall_penalty``."""
         self._check_obs(obs, "obs")
         self._check_obs(next_obs, "next_obs")
         if not 0 <= action < self.cfg.num_actions:
             raise ValueError(f"action {action} outside [0, {self.cfg.num_actions})")
-        learned_reward = (float(reward) - self.cfg.step_cost) * self.cfg.reward_scale
+        cost = self.cfg.step_cost + (self.cfg.stall_penalty if stalled else 0.0)
+        learned_reward = (float(reward) - cost) * self.cfg.reward_scale
         self.pending.append(PendingStep(np.array(obs, dtype=np.uint8), int(action), learned_reward))
         self.last_next_obs = np.array(next_obs, dtype=np.uint8)
         self.env_steps += 1

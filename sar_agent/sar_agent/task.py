@@ -77,3 +77,21 @@ class EpisodeTracker:
         self.success = distance <= self.config.reach_distance
         truncated = not self.success and self.steps >= self.config.max_steps
         return StepOutcome(reward, distance, self.success, truncated)
+
+
+@dataclass(frozen=True)
+class StallCriteria:
+    """When one control period left the robot where it was. Free, every action moves it at least
+    4.7 cm (forward, arcs) or turns it 35 deg (arcs, turns on the spot), so a step under both
+    thresholds means something blocks it: a box or a wall it pushes against."""
+
+    min_displacement: float = 0.01  # m
+    min_rotation: float = 0.1  # rad (5.7 deg)
+
+
+def stalled(before: tuple[float, float, float], after: tuple[float, float, float],
+            criteria: StallCriteria = StallCriteria()) -> bool:
+    """Whether the robot neither moved nor turned between two poses (x, y, yaw)."""
+    displacement = math.dist(before[:2], after[:2])
+    rotation = abs(math.remainder(after[2] - before[2], math.tau))
+    return displacement < criteria.min_displacement and rotation < criteria.min_rotation

@@ -22,6 +22,7 @@ from sar_agent.checkpoint import (generator_state, load_checkpoint, remove_inter
                                   set_generator_state)
 from sar_agent.dqn import DQNConfig, DQNLearner, epsilon_at, make_config
 from sar_agent.replay import ReplayJournal
+from sar_agent.task import stalled
 
 TRAIN, EVAL, RANDOM = "train", "eval", "random"
 VALIDATE = "validate"  # the mode of validation episodes inside a training run
@@ -127,6 +128,7 @@ class _Transition(NamedTuple):
     terminated: bool
     truncated: bool
     record: StepRecord
+    stalled: bool  # the robot neither moved nor turned (task.stalled)
 
 
 @dataclass
@@ -315,6 +317,7 @@ class Runner:
         started, losses = time.perf_counter(), []
         episode_return, steps, success, timed_out = 0.0, 0, False, False
         distance = float(info.get("distance", math.nan))
+        pose = info.get("pose")
         action, q_values = self._act(obs, epsilon)
         unfinished: _Transition | None = None
         while True:
@@ -338,9 +341,12 @@ class Runner:
             steps += 1
             episode_return += reward
             distance = float(info.get("distance", math.nan))
+            next_pose = info.get("pose")
             transition = _Transition(obs, action, float(reward), next_obs, terminated, truncated,
                                      StepRecord(mode, episode, steps, action, float(reward), epsilon, q_values,
-                                                distance, self._stamp(info)))
+                                                distance, self._stamp(info)),
+                                     pose is not None and next_pose is not None and stalled(pose, next_pose))
+            pose = next_pose
             if terminated or truncated:
                 self._finish(transition, training)
                 success = bool(terminated)
@@ -429,7 +435,7 @@ class Runner:
         """Replay (when training) and the step hooks (live state, recorder) for one finished step."""
         if training:
             self.learner.observe(transition.obs, transition.action, transition.reward, transition.next_obs,
-                                 transition.terminated, transition.truncated)
+                                 transition.terminated, transition.truncated, transition.stalled)
         self.hooks.on_step(transition.record)
 
     # --- persistence ----------------------------------------------------------------------

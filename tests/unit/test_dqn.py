@@ -89,7 +89,8 @@ def test_presets_match_their_definitions() -> None:
     assert make_config("strong_augmented") == dataclasses.replace(strong, preset="strong_augmented", augment_shift=2)
     assert make_config("strong_slack") == dataclasses.replace(strong, preset="strong_slack", step_cost=0.5)
     assert make_config("strong_nstep5") == dataclasses.replace(strong, preset="strong_nstep5", n_step=5)
-    assert (paper.step_cost, strong.step_cost) == (0.0, 0.0)
+    assert make_config("strong_stall") == dataclasses.replace(strong, preset="strong_stall", stall_penalty=2.0)
+    assert (paper.step_cost, strong.step_cost, paper.stall_penalty, strong.stall_penalty) == (0.0, 0.0, 0.0, 0.0)
 
 
 def test_earlier_variants_keep_the_configs_they_were_measured_with() -> None:
@@ -130,6 +131,8 @@ def test_make_config_overrides_and_rejects_unknowns() -> None:
         (dict(augment_shift=9), "augment_shift"),
         (dict(step_cost=-0.1), "step_cost"),
         (dict(step_cost=math.inf), "step_cost"),
+        (dict(stall_penalty=-1.0), "stall_penalty"),
+        (dict(stall_penalty=math.nan), "stall_penalty"),
     ],
 )
 def test_config_rejects_nonsense(override: dict[str, Any], message: str) -> None:
@@ -229,6 +232,26 @@ def test_step_cost_is_subtracted_before_scaling_in_n_step_returns() -> None:
         (2, 1, pytest.approx(-0.05 + 0.15 * gamma), 4, 0.0),
         (3, 2, pytest.approx(0.15), 4, 0.0),
     ]
+
+
+def test_stall_penalty_costs_only_the_stalled_steps_of_n_step_returns() -> None:
+    learner = DQNLearner(small_config("strong_stall", n_step=2))  # stall_penalty 2, reward_scale 0.1
+    gamma = learner.cfg.gamma
+    learner.observe(image(1), 0, 5.0, image(2), terminated=False, truncated=False)
+    learner.observe(image(2), 1, 0.0, image(3), terminated=False, truncated=False, stalled=True)
+    learner.observe(image(3), 2, 2.0, image(4), terminated=True, truncated=False)
+    assert stored_transitions(learner) == [
+        (1, 0, pytest.approx(0.5 - 0.2 * gamma), 3, pytest.approx(gamma**2)),
+        (2, 1, pytest.approx(-0.2 + 0.2 * gamma), 4, 0.0),
+        (3, 2, pytest.approx(0.2), 4, 0.0),
+    ]
+
+
+def test_without_stall_penalty_a_stall_changes_nothing() -> None:
+    plain, flagged = DQNLearner(small_config("strong", n_step=1)), DQNLearner(small_config("strong", n_step=1))
+    plain.observe(image(1), 0, 3.0, image(2), terminated=False, truncated=False)
+    flagged.observe(image(1), 0, 3.0, image(2), terminated=False, truncated=False, stalled=True)
+    assert stored_transitions(plain) == stored_transitions(flagged)
 
 
 # ---------------------------------------------------------------- learning

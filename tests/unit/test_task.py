@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from sar_agent.task import ACTIONS, EpisodeTracker, TaskConfig, progress_reward
+from sar_agent.task import ACTIONS, EpisodeTracker, StallCriteria, TaskConfig, progress_reward, stalled
 from sar_msgs_py.epuck import MAX_WHEEL_SPEED, wheels_to_twist
 
 VICTIM = (0.0, 0.0)
@@ -170,3 +170,32 @@ def test_documented_distances_per_control_period() -> None:
 def test_turn_on_the_spot_is_35_degrees_as_documented() -> None:
     _, angular = wheels_to_twist(by_name()["turn_left"])
     assert math.degrees(angular * CONTROL_PERIOD) == pytest.approx(34.6, abs=0.5)
+
+
+# --- stalls (a step that left the robot where it was) -------------------------------------------
+@pytest.mark.parametrize(("after", "expected"), [
+    ((0.063, 0.0, 0.0), False),  # a free forward step
+    ((0.0, 0.0, 0.6), False),  # a free turn on the spot (35 deg)
+    ((0.0, 0.0, -0.6), False),
+    ((0.0, 0.0, 0.0), True),  # did not move at all
+    ((0.004, -0.003, 0.02), True),  # contact jitter against a box
+    ((0.012, 0.0, 0.0), False),  # slid along the box: it moves
+    ((0.0, 0.0, 0.12), False),  # pivoted on a corner: it turns
+])
+def test_stalled_means_neither_moved_nor_turned(after: tuple[float, float, float], expected: bool) -> None:
+    assert stalled((0.0, 0.0, 0.0), after) is expected
+
+
+def test_stalled_wraps_the_heading() -> None:
+    assert stalled((1.0, 1.0, math.pi - 0.01), (1.0, 1.0, -math.pi + 0.01))  # 0.02 rad across +-pi
+    assert not stalled((1.0, 1.0, math.pi - 0.3), (1.0, 1.0, -math.pi + 0.3))
+
+
+def test_stall_thresholds_are_well_under_a_free_step() -> None:
+    """Every action moves or turns the robot several times the thresholds when nothing blocks it."""
+    criteria = StallCriteria()
+    for action in ACTIONS:
+        linear, angular = wheels_to_twist(action.wheels)
+        moved = abs(linear) * CONTROL_PERIOD >= 4 * criteria.min_displacement
+        turned = abs(angular) * CONTROL_PERIOD >= 4 * criteria.min_rotation
+        assert moved or turned, action.name

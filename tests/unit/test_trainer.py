@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -16,9 +18,11 @@ import torch
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import epsilon_at, make_config
 from sar_agent.envs import DirectEnv
+from sar_agent.failures import MODES, REACHED
 from sar_agent.trainer import CHECKPOINT_NAME, EVAL_SEED_OFFSET, EpisodeRecord, NoHooks, RunConfig, Runner, \
     StepRecord, format_episode, per_part, summarize
 
+REPO = Path(__file__).resolve().parents[2]
 EPISODES, PER_PART, MAX_STEPS = 6, 4, 25
 COMPARED = ("mode", "part", "episode", "steps", "success", "episode_return", "epsilon", "loss", "arena_seed",
             "arena_index", "final_distance", "timed_out")
@@ -226,6 +230,20 @@ def test_eval_loads_the_checkpoint_and_acts_greedily(trained: dict[str, Any]) ->
     assert load_checkpoint(out / CHECKPOINT_NAME)["next_episode"] == EPISODES
 
 
+def test_failure_modes_script_replays_a_checkpoint(trained: dict[str, Any], capsys: pytest.CaptureFixture) -> None:
+    """launch_scripts/failure_modes.py: one greedy in-process episode, its ending and its stuck steps."""
+    spec = importlib.util.spec_from_file_location("failure_modes", REPO / "launch_scripts" / "failure_modes.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.main([str(trained["out"]), "--episodes", "1"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    mode, steps, stalled_steps = re.fullmatch(r"arena   0: (\w+) +steps +(\d+) stalled +(\d+) final distance .* m",
+                                              lines[0]).groups()
+    assert mode in MODES and 0 <= int(stalled_steps) <= int(steps) <= 400
+    assert lines[-1] == (f"success rate {100.0 if mode == REACHED else 0.0:.1f}%; stalled steps {stalled_steps} of "
+                         f"{steps} ({int(stalled_steps) / int(steps):.1%})")
+
+
 def test_eval_defaults_to_400_steps_and_offset_seed(trained: dict[str, Any], tmp_path: Path) -> None:
     env = SpyEnv(cap=3)  # the env is told 400; the spy keeps the test short
     run = RunConfig(mode="eval", eval_episodes=1, seed=5, output_dir=tmp_path,
@@ -345,6 +363,31 @@ def test_observation_timeout_truncates_and_is_not_stored(preset: str, tmp_path: 
     with (tmp_path / "episodes.csv").open() as handle:
         assert [row["timed_out"] for row in csv.DictReader(handle)] == ["True", "False", "True"]
     assert "(observation timeout)" in format_episode(records[0], 3, 0.0)
+
+
+# --- stalls -------------------------------------------------------------------------------------
+class StuckEveryOtherStepEnv(TimeoutEnv):
+    """Moves 5 cm on odd steps and stays put on even ones; the pose is in info, as from both envs."""
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = super().reset(seed=seed, options=options)
+        return obs, {**info, "pose": (0.0, 0.0, 0.0)}
+
+    def step_wait(self):
+        obs, reward, terminated, truncated, info = super().step_wait()
+        x = 0.05 * ((self.steps + 1) // 2)
+        return obs, reward, terminated, truncated, {**info, "pose": (x, 0.0, 0.0)}
+
+
+def test_runner_charges_the_stall_penalty_on_steps_the_pose_did_not_change(tmp_path: Path) -> None:
+    env = StuckEveryOtherStepEnv({})
+    run = RunConfig(episodes=1, episodes_per_part=PER_PART, max_steps=6, output_dir=tmp_path)
+    runner = Runner(env, run, tiny_dqn("paper", stall_penalty=2.0, learning_starts=100), log=lambda _line: None)
+    records = runner.execute()
+    replay = runner.learner.replay
+    # Each step earns 0.5 (eq. 3 from the env); steps 2, 4, 6 left the pose unchanged: 0.5 - 2.
+    assert [float(r) for r in replay.rewards[:len(replay)]] == [0.5, -1.5, 0.5, -1.5, 0.5, -1.5]
+    assert records[0].episode_return == pytest.approx(6 * 0.5)  # logs keep the paper's reward
 
 
 # --- tables ----------------------------------------------------------------------------------
