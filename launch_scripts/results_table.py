@@ -4,13 +4,16 @@
     .venv/bin/python launch_scripts/results_table.py runs/paper runs/strong
 
 Rows are named after the run folder (by convention the preset's name; a folder kept from an earlier
-definition of a preset carries the name that preset has now, e.g. runs/strong_single).
+definition of a preset carries the name that preset has now, e.g. runs/strong_single). Runs that
+differ only by a `_seedN` suffix are one configuration: a second table gives, for each one with
+two or more seeds, the mean over seeds (greedy, 40 held-out arenas) and the pooled 100-arena rate.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -29,6 +32,44 @@ def row(name: str, table2: dict, wall: str) -> tuple[str, ...]:
     return (name, f"{table2['success_rate']:.0%}", f"{table2['average_steps']:.2f}",
             "-" if minimum is None or (isinstance(minimum, float) and math.isnan(minimum)) else f"{minimum:.0f}",
             wall)
+
+
+def configuration(run: Path) -> str:
+    """The run's configuration: its folder name without a `_seedN` suffix."""
+    return re.sub(r"_seed\d+$", "", run.name)
+
+
+def percent(rate: float) -> str:
+    return f"{100 * rate + 1e-9:.1f}".removesuffix(".0")  # 63.75 -> 63.8, not binary 63.7499..
+
+
+def seed_table(runs: list[Path]) -> list[str]:
+    """Per configuration with >= 2 evaluated seeds: greedy success over seeds on 40 and 100 arenas.
+
+    The 100-arena rate pools the episodes of all seeds; its standard error is the binomial one of
+    the pooled episodes (the seeds share the same arenas, so it is a lower bound)."""
+    groups: dict[str, list[Path]] = {}
+    for run in runs:
+        groups.setdefault(configuration(run), []).append(run)
+    lines = ["| configuration | seeds | success per seed, 40 arenas | mean success, 40 | mean average steps, 40 "
+             "| pooled success, 100 arenas |", "|---|---|---|---|---|---|"]
+    for name, members in groups.items():
+        on40 = [t for t in (load(m / "eval_40_summary.json") for m in members) if t]
+        if len(on40) < 2:
+            continue
+        rates = [t["table2"]["success_rate"] for t in on40]
+        steps = [t["table2"]["average_steps"] for t in on40]
+        on100 = [t["table2"] for t in (load(m / "eval_100_summary.json") for m in members) if t]
+        pooled = "-"
+        if on100:
+            reached = sum(round(t["success_rate"] * t["episodes"]) for t in on100)
+            total = sum(t["episodes"] for t in on100)
+            rate = reached / total
+            pooled = (f"{reached}/{total} = {percent(rate)} % (SE {100 * math.sqrt(rate * (1 - rate) / total):.1f}, "
+                      f"{len(on100)} seed{'s' if len(on100) > 1 else ''})")
+        lines.append(f"| `{name}` | {len(on40)} | {' / '.join(percent(r) for r in rates)} % | "
+                     f"{percent(sum(rates) / len(rates))} % | {sum(steps) / len(steps):.1f} | {pooled} |")
+    return lines if len(lines) > 2 else []
 
 
 def minutes(seconds: float) -> str:
@@ -62,6 +103,10 @@ def main(argv: list[str]) -> int:
     print("|---|---|---|---|---|")
     for r in rows:
         print("| " + " | ".join(r) + " |")
+    seeds = seed_table(list(map(Path, argv)))
+    if seeds:
+        print("\nOver seeds (greedy):\n")
+        print("\n".join(seeds))
     for run in map(Path, argv):
         train = load(run / "episodes_summary.json")
         if not train:
