@@ -40,7 +40,7 @@ def configuration(run: Path) -> str:
 
 
 def percent(rate: float) -> str:
-    return f"{100 * rate + 1e-9:.1f}".removesuffix(".0")  # 63.75 -> 63.8, not binary 63.7499..
+    return f"{100 * rate:.1f}".removesuffix(".0")
 
 
 def seed_table(runs: list[Path]) -> list[str]:

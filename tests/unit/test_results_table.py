@@ -34,7 +34,7 @@ def test_seed_table_means_over_seeds_and_pools_the_100_arena_episodes(tmp_path: 
     write_eval(tmp_path / "paper", 40, 0.6, 225.0)  # one seed only: no row
     lines = results_table.seed_table([tmp_path / "strong", tmp_path / "strong_seed1", tmp_path / "paper"])
     assert len(lines) == 3
-    # mean of 80 and 67.5 is 73.75, shown rounded half up; 160 of 200 pooled, SE sqrt(.8 * .2 / 200)
+    # mean of 80 and 67.5 is 73.75; 160 of 200 pooled, SE sqrt(.8 * .2 / 200)
     assert lines[2] == "| `strong` | 2 | 80 / 67.5 % | 73.8 % | 150.0 | 160/200 = 80 % (SE 2.8, 2 seeds) |"
 
 
