@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
-_spec = importlib.util.spec_from_file_location("results_table", REPO / "launch_scripts" / "results_table.py")
-results_table = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(results_table)
+from scripts import load_script
+
+results_table = load_script("results_table")
 
 
 def write_eval(run: Path, episodes: int, success_rate: float, average_steps: float) -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import math
 import re
@@ -21,8 +20,8 @@ from sar_agent.envs import DirectEnv
 from sar_agent.failures import MODES, REACHED
 from sar_agent.trainer import CHECKPOINT_NAME, EVAL_SEED_OFFSET, EpisodeRecord, NoHooks, RunConfig, Runner, \
     StepRecord, format_episode, per_part, summarize
+from scripts import load_script
 
-REPO = Path(__file__).resolve().parents[2]
 EPISODES, PER_PART, MAX_STEPS = 6, 4, 25
 COMPARED = ("mode", "part", "episode", "steps", "success", "episode_return", "epsilon", "loss", "arena_seed",
             "arena_index", "final_distance", "timed_out")
@@ -232,9 +231,7 @@ def test_eval_loads_the_checkpoint_and_acts_greedily(trained: dict[str, Any]) ->
 
 def test_failure_modes_script_replays_a_checkpoint(trained: dict[str, Any], capsys: pytest.CaptureFixture) -> None:
     """launch_scripts/failure_modes.py: one greedy in-process episode, its ending and its stuck steps."""
-    spec = importlib.util.spec_from_file_location("failure_modes", REPO / "launch_scripts" / "failure_modes.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
+    script = load_script("failure_modes")
     assert script.main([str(trained["out"]), "--episodes", "1"]) == 0
     lines = capsys.readouterr().out.splitlines()
     mode, steps, stalled_steps = re.fullmatch(r"arena   0: (\w+) +steps +(\d+) stalled +(\d+) final distance .* m",

@@ -1,0 +1,18 @@
+"""Loads a launch_scripts/ script as a module, so unit tests can call its functions."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+from types import ModuleType
+
+LAUNCH_SCRIPTS = Path(__file__).resolve().parents[1] / "launch_scripts"
+
+
+def load_script(name: str) -> ModuleType:
+    """launch_scripts/<name>.py, imported under ``name`` (the scripts are not a package)."""
+    spec = importlib.util.spec_from_file_location(name, LAUNCH_SCRIPTS / f"{name}.py")
+    assert spec is not None and spec.loader is not None, name
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
