@@ -46,9 +46,13 @@ def latest_checkpoint(run_dir: Path) -> Path | None:
     return path if path.is_file() else None
 
 
-def fsync_directory(directory: Path) -> None:
-    """Make a rename/unlink inside ``directory`` durable (POSIX needs the dir fsynced)."""
-    fd = os.open(directory, os.O_RDONLY)
+def fsync_path(path: Path) -> None:
+    """fsync a file's data, or a directory's entries (POSIX needs that for a rename to last).
+
+    The descriptor is opened and closed here, inside one try/finally: a Ctrl-C that lands just
+    after the close returned then propagates without a second close of a reused number.
+    """
+    fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
     finally:
@@ -67,20 +71,19 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     tmp_path = Path(tmp_name)
     try:
+        # Closed at once and never again: with the descriptor kept open across torch.save, a Ctrl-C
+        # arriving just after its close returned made the clean-up close it twice (EBADF in CI).
+        os.close(fd)
         # torch.save gets the file name, not a Python file object: through a file object its C++
         # writer calls back into Python, and a Ctrl-C landing in that callback comes out as a
         # RuntimeError ("unexpected pos ...") instead of KeyboardInterrupt, i.e. as a failed run.
         torch.save(payload, tmp_name)
-        os.fsync(fd)  # the descriptor mkstemp opened is the same file: this syncs torch's writes
-        os.close(fd)
-        fd = -1
+        fsync_path(tmp_path)
         os.replace(tmp_path, path)
     except BaseException:
-        if fd >= 0:
-            os.close(fd)
         tmp_path.unlink(missing_ok=True)
         raise
-    fsync_directory(path.parent)
+    fsync_path(path.parent)
 
 
 def remove_interrupted_saves(path: Path) -> list[Path]:

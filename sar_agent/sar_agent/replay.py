@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
-from sar_agent.checkpoint import fsync_directory, generator_state, set_generator_state
+from sar_agent.checkpoint import fsync_path, generator_state, set_generator_state
 
 _STORAGE_FIELDS = ("observations", "next_observations", "actions", "rewards", "discounts")
 _SEGMENT_PATTERN = re.compile(r"^segment_(\d{6,})\.npz$")
@@ -199,7 +199,7 @@ class ReplayJournal:
         # A segment whose every transition has been overwritten can't contribute anymore.
         buffer.retired_segments = [s for s in buffer.journal_segments if s.end_total <= live_start]
         buffer.journal_segments = [s for s in buffer.journal_segments if s.end_total > live_start]
-        fsync_directory(self.directory)
+        fsync_path(self.directory)
 
     def _write_segment(self, buffer: ReplayBuffer, segment_id: int, start_total: int, end_total: int) -> None:
         slots = np.arange(start_total, end_total) % buffer.capacity
@@ -254,4 +254,4 @@ class ReplayJournal:
                 path.unlink()
             elif path.name.startswith(".segment.") and path.name.endswith(".tmp"):
                 path.unlink()
-        fsync_directory(self.directory)
+        fsync_path(self.directory)

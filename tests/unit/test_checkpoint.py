@@ -124,6 +124,31 @@ def test_ctrl_c_during_a_write_is_a_keyboard_interrupt_and_leaves_a_checkpoint(t
     assert interrupted == 30
 
 
+@pytest.mark.parametrize("interrupted_close", [1, 2, 3])
+def test_ctrl_c_just_after_a_close_never_closes_twice_nor_leaves_a_temp_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, interrupted_close: int
+) -> None:
+    # Python delivers a pending Ctrl-C when a C call returns, so a close can succeed and still raise.
+    # A save closes three descriptors: mkstemp's, the temp file's fsync, the folder's fsync.
+    path = tmp_path / "checkpoint.pt"
+    save_checkpoint(path, {"generation": torch.tensor(1)})
+    real_close, closes = os.close, []
+
+    def close_then_interrupt(fd: int) -> None:
+        real_close(fd)
+        closes.append(fd)
+        if len(closes) == interrupted_close:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(checkpoint.os, "close", close_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):  # not OSError(EBADF) from closing the same number again
+        save_checkpoint(path, {"generation": torch.tensor(2)})
+    monkeypatch.undo()
+    assert len(closes) == interrupted_close
+    assert int(load_checkpoint(path)["generation"]) in (1, 2)
+    assert [p.name for p in tmp_path.iterdir()] == ["checkpoint.pt"]
+
+
 def test_replace_happens_only_after_fsync(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     events: list[str] = []
     real_fsync, real_replace = os.fsync, os.replace
