@@ -2,7 +2,8 @@
 
 Reproduces the modified DQN of Abdeh et al. 2021 (preset ``paper``) and offers a stronger
 variant (preset ``strong``: double DQN, dueling head, 3-step returns, Huber loss, gradient
-clipping, reward scaling) under the same training protocol and exploration schedule.
+clipping, reward scaling, two stacked frames, a learner-side cost for steps that left the robot
+stuck) under the same training protocol and exploration schedule.
 
 Typical trainer loop (one env step)::
 
@@ -235,7 +236,8 @@ PRESETS: dict[str, dict[str, Any]] = {
 # error of the best at 0.99 (0.97 for n = 3) but clearly below it at 0.9 (0.73), so the learned
 # values tell the loop apart. The distance reward is dense, so a 10-step horizon (~0.6 m of
 # driving) still sees past a detour round a box. Greedy on 40 held-out arenas: `strong` 80 %
-# (125.8 steps) against 52.5 % at 0.99, `paper` 60 % (225.7 steps) against 28 % (README).
+# (125.8 steps, before the stall cost) against 52.5 % at 0.99, `paper` 60 % (225.7 steps) against
+# 28 % (README).
 #
 # Earlier definitions, all at gamma 0.99, kept to reproduce their rows in README's Results.
 _GAMMA_099 = {"gamma": 0.99}
@@ -267,10 +269,14 @@ PRESETS["strong_slack"] = {**PRESETS["strong"], "step_cost": 0.5}
 # Hasselt et al. 2019) found longer multi-step targets the main gain at ~100 k steps, and a loop is
 # then worth 0.9^5 = 0.59 of the best action's value instead of 0.73.
 PRESETS["strong_nstep5"] = {**PRESETS["strong"], "n_step": 5}
-# The strong learner with a cost of 2 for each step that left the robot stuck (DQNConfig.stall_penalty,
-# eighth session): a third of a free forward step's progress (6.3), so a stuck loop is worth -20 at
-# gamma 0.9, the reward of 20 cm of progress, while a brief bump costs little.
-PRESETS["strong_stall"] = {**PRESETS["strong"], "stall_penalty": 2.0}
+# `strong` up to the eighth session, before it took the stall cost below; the variants above are
+# built on it too, so they keep the configs they were measured with.
+PRESETS["strong_nostall"] = dict(PRESETS["strong"])
+# A cost of 2 for each step that left the robot stuck (DQNConfig.stall_penalty): a third of a free
+# forward step's progress (6.3), so a stuck loop is worth -20 at gamma 0.9, the reward of 20 cm of
+# progress, while a brief bump costs little. Measured as `strong_stall` in the eighth session: 82.1 %
+# greedy on 40 held-out arenas over six seeds (143.1 steps) against 78.1 % without (README, Results).
+PRESETS["strong"]["stall_penalty"] = 2.0
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:
@@ -284,6 +290,23 @@ def make_config(preset: str, **overrides: Any) -> DQNConfig:
     if "image_shape" in overrides:  # accept a list from YAML/JSON/argparse
         overrides["image_shape"] = tuple(overrides["image_shape"])
     return DQNConfig(preset=preset, **{**PRESETS[preset], **overrides})
+
+
+def saved_config(saved: dict[str, Any]) -> DQNConfig:
+    """The config a checkpoint recorded, whatever its preset is called today.
+
+    Every field is rebuilt from the checkpoint, never from the preset table: a preset may be renamed
+    or redefined later (`strong` took the stall cost in the ninth session). A field missing from an
+    older checkpoint predates that field, and at its default it changes nothing.
+    """
+    saved = dict(saved)
+    if "image_shape" in saved:
+        saved["image_shape"] = tuple(saved["image_shape"])
+    known = {f.name for f in dataclasses.fields(DQNConfig)}
+    unknown = sorted(set(saved) - known)
+    if unknown:
+        raise ValueError(f"checkpoint config has field(s) {unknown} this version does not know")
+    return DQNConfig(**saved)
 
 
 def epsilon_at(episode: int, cfg: DQNConfig) -> float:
@@ -621,9 +644,8 @@ class DQNLearner:
     def _check_compatible(self, state: dict[str, Any]) -> None:
         if state.get("format_version") != STATE_FORMAT_VERSION:
             raise ValueError(f"state format {state.get('format_version')!r}, expected {STATE_FORMAT_VERSION}")
-        # A field added later is missing from older checkpoints; at its default it changes nothing.
-        defaults = {f.name: f.default for f in dataclasses.fields(DQNConfig) if f.default is not dataclasses.MISSING}
-        saved = {**{key: defaults[key] for key in defaults.keys() - state["config"].keys()}, **state["config"]}
+        # The preset is a label: a run trained as `strong_stall` resumes as today's identical `strong`.
+        saved = {**saved_config(state["config"]).to_dict(), "preset": self.cfg.preset}
         current = self.cfg.to_dict()
         if saved != current:
             differences = [

@@ -20,7 +20,7 @@ import numpy as np
 
 from sar_agent.checkpoint import (generator_state, load_checkpoint, remove_interrupted_saves, save_checkpoint,
                                   set_generator_state)
-from sar_agent.dqn import DQNConfig, DQNLearner, epsilon_at, make_config
+from sar_agent.dqn import DQNConfig, DQNLearner, epsilon_at, saved_config
 from sar_agent.replay import ReplayJournal
 from sar_agent.task import stalled
 
@@ -168,11 +168,8 @@ class NoHooks:
 
 def config_from_state(state: dict[str, Any], fallback: DQNConfig) -> DQNConfig:
     """The learner config a checkpoint was trained with (evaluation must use the same network)."""
-    saved = dict(state.get("config", {}))
-    if not saved:
-        return fallback
-    preset = saved.pop("preset")
-    return make_config(preset, **saved)
+    saved = state.get("config", {})
+    return saved_config(saved) if saved else fallback
 
 
 def learner_from_checkpoint(path: Path, fallback: DQNConfig) -> DQNLearner:

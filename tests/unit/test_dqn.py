@@ -22,6 +22,7 @@ from sar_agent.dqn import (
     epsilon_at,
     make_config,
     random_shift,
+    saved_config,
     td_targets,
 )
 from sar_agent.replay import ReplayBatch, ReplayJournal
@@ -86,11 +87,16 @@ def test_presets_match_their_definitions() -> None:
     assert all(getattr(paper, name) == getattr(strong, name) for name in protocol)
     assert (paper.image_shape, paper.num_actions, paper.gamma, paper.frame_stack) == ((39, 52, 3), 5, 0.9, 1)
     assert (strong.gamma, strong.frame_stack, strong.async_update, strong.augment_shift) == (0.9, 2, True, 0)
-    assert make_config("strong_augmented") == dataclasses.replace(strong, preset="strong_augmented", augment_shift=2)
-    assert make_config("strong_slack") == dataclasses.replace(strong, preset="strong_slack", step_cost=0.5)
-    assert make_config("strong_nstep5") == dataclasses.replace(strong, preset="strong_nstep5", n_step=5)
-    assert make_config("strong_stall") == dataclasses.replace(strong, preset="strong_stall", stall_penalty=2.0)
-    assert (paper.step_cost, strong.step_cost, paper.stall_penalty, strong.stall_penalty) == (0.0, 0.0, 0.0, 0.0)
+    # `strong` took the stall cost in the ninth session; the variants before it are built without.
+    nostall = make_config("strong_nostall")
+    assert strong == dataclasses.replace(nostall, preset="strong", stall_penalty=2.0)
+    assert make_config("strong_augmented") == dataclasses.replace(nostall, preset="strong_augmented", augment_shift=2)
+    assert make_config("strong_slack") == dataclasses.replace(nostall, preset="strong_slack", step_cost=0.5)
+    assert make_config("strong_nstep5") == dataclasses.replace(nostall, preset="strong_nstep5", n_step=5)
+    assert make_config("strong_validated") == dataclasses.replace(
+        nostall, preset="strong_validated", validation_episodes=20, validation_from_part=4)
+    assert (paper.step_cost, strong.step_cost, paper.stall_penalty, strong.stall_penalty) == (0.0, 0.0, 0.0, 2.0)
+    assert "strong_stall" not in PRESETS  # it became `strong`: one name per config
 
 
 def test_earlier_variants_keep_the_configs_they_were_measured_with() -> None:
@@ -102,6 +108,7 @@ def test_earlier_variants_keep_the_configs_they_were_measured_with() -> None:
     for preset, (gamma, frames, overlapped) in expected.items():
         variant = make_config(preset)
         assert (variant.gamma, variant.frame_stack, variant.async_update) == (gamma, frames, overlapped), preset
+        assert variant.stall_penalty == 0.0, preset
         assert (variant.double_q, variant.dueling, variant.n_step, variant.loss) == (
             strong.double_q, strong.dueling, strong.n_step, strong.loss), preset
 
@@ -235,7 +242,7 @@ def test_step_cost_is_subtracted_before_scaling_in_n_step_returns() -> None:
 
 
 def test_stall_penalty_costs_only_the_stalled_steps_of_n_step_returns() -> None:
-    learner = DQNLearner(small_config("strong_stall", n_step=2))  # stall_penalty 2, reward_scale 0.1
+    learner = DQNLearner(small_config("strong", n_step=2))  # stall_penalty 2, reward_scale 0.1
     gamma = learner.cfg.gamma
     learner.observe(image(1), 0, 5.0, image(2), terminated=False, truncated=False)
     learner.observe(image(2), 1, 0.0, image(3), terminated=False, truncated=False, stalled=True)
@@ -248,7 +255,8 @@ def test_stall_penalty_costs_only_the_stalled_steps_of_n_step_returns() -> None:
 
 
 def test_without_stall_penalty_a_stall_changes_nothing() -> None:
-    plain, flagged = DQNLearner(small_config("strong", n_step=1)), DQNLearner(small_config("strong", n_step=1))
+    plain = DQNLearner(small_config("strong_nostall", n_step=1))
+    flagged = DQNLearner(small_config("strong_nostall", n_step=1))
     plain.observe(image(1), 0, 3.0, image(2), terminated=False, truncated=False)
     flagged.observe(image(1), 0, 3.0, image(2), terminated=False, truncated=False, stalled=True)
     assert stored_transitions(plain) == stored_transitions(flagged)
@@ -513,7 +521,7 @@ def test_random_shift_crops_the_edge_padded_image() -> None:
 
 
 def test_augmentation_changes_updates_only() -> None:
-    plain = DQNLearner(small_config("strong"))
+    plain = DQNLearner(small_config("strong_nostall"))
     augmented = DQNLearner(small_config("strong_augmented"))
     assert (plain.cfg.augment_shift, augmented.cfg.augment_shift) == (0, 2)
     batch = fixed_batch(shape=plain.cfg.observation_shape)
@@ -538,3 +546,27 @@ def test_checkpoint_from_before_a_new_field_still_loads() -> None:
     assert weights_equal(resumed.online, learner.online)
     with pytest.raises(ValueError, match="augment_shift: checkpoint=0 current=2"):
         DQNLearner(small_config("strong_augmented")).load_state_dict(state)
+
+
+def test_a_checkpoint_loads_by_its_fields_not_by_its_preset_name() -> None:
+    # Ninth session: `strong_stall` became `strong`, and the `strong` of before is now `strong_nostall`.
+    learner = DQNLearner(small_config("strong"))
+    feed_random_steps(learner, 30)
+    renamed = learner.state_dict()
+    renamed["config"]["preset"] = "strong_stall"  # a name no longer in PRESETS
+    assert saved_config(renamed["config"]) == dataclasses.replace(learner.cfg, preset="strong_stall")
+    resumed = DQNLearner(small_config("strong"))
+    resumed.load_state_dict(renamed)
+    assert weights_equal(resumed.online, learner.online)
+
+    before = DQNLearner(small_config("strong_nostall"))
+    feed_random_steps(before, 30)
+    old = before.state_dict()
+    old["config"]["preset"] = "strong"
+    del old["config"]["stall_penalty"]  # trained before the field existed
+    assert saved_config(old["config"]).stall_penalty == 0.0  # not today's `strong` preset's 2.0
+    DQNLearner(small_config("strong_nostall")).load_state_dict(old)
+    with pytest.raises(ValueError, match="stall_penalty: checkpoint=0.0 current=2.0"):
+        DQNLearner(small_config("strong")).load_state_dict(old)
+    with pytest.raises(ValueError, match="does not know"):
+        saved_config({**old["config"], "rainbow": True})

@@ -155,4 +155,4 @@ def test_validation_settings_are_checked_and_the_paper_does_not_validate() -> No
     assert (validated.validation_episodes, validated.validation_from_part) == (20, 4)
     # Apart from validation, strong_validated is strong: the same training run.
     learner_fields = {k: v for k, v in PRESETS["strong_validated"].items() if not k.startswith("validation")}
-    assert learner_fields == PRESETS["strong"]
+    assert learner_fields == PRESETS["strong_nostall"]  # the `strong` it was measured against
