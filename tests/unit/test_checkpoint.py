@@ -8,6 +8,7 @@ import os
 import threading
 import time
 import pickle
+import signal
 from pathlib import Path
 from typing import Any
 
@@ -93,9 +94,15 @@ def test_crash_mid_write_never_touches_old_checkpoint(tmp_path: Path, monkeypatc
     assert [p.name for p in tmp_path.iterdir()] == ["checkpoint.pt"]
 
 
-def test_ctrl_c_during_a_write_is_a_keyboard_interrupt_and_leaves_a_checkpoint(tmp_path: Path) -> None:
+def test_ctrl_c_during_a_write_is_a_keyboard_interrupt_and_leaves_a_checkpoint(
+    tmp_path: Path, request: pytest.FixtureRequest
+) -> None:
     # Through a Python file object, torch.save's C++ writer turned a Ctrl-C landing in its write
     # callback into RuntimeError("unexpected pos ..."), so an interrupted agent reported a failure.
+    # interrupt_main() does nothing while SIGINT is ignored, which is how a shell hands it to a
+    # command started in the background (a CI runner may do that): put Python's own Ctrl-C back.
+    previous_handler = signal.signal(signal.SIGINT, signal.default_int_handler)
+    request.addfinalizer(lambda: signal.signal(signal.SIGINT, previous_handler))
     path = tmp_path / "checkpoint.pt"
     payload = {"weights": [torch.randn(256, 256) for _ in range(8)]}
     save_checkpoint(path, payload)
