@@ -283,13 +283,7 @@ def make_config(preset: str, **overrides: Any) -> DQNConfig:
     """A preset's config, with individual fields overridden (e.g. seed=3)."""
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; valid presets: {', '.join(sorted(PRESETS))}")
-    field_names = {f.name for f in dataclasses.fields(DQNConfig)} - {"preset"}
-    unknown = sorted(set(overrides) - field_names)
-    if unknown:
-        raise ValueError(f"unknown DQNConfig field(s) {unknown}; valid fields: {sorted(field_names)}")
-    if "image_shape" in overrides:  # accept a list from YAML/JSON/argparse
-        overrides["image_shape"] = tuple(overrides["image_shape"])
-    return DQNConfig(preset=preset, **{**PRESETS[preset], **overrides})
+    return _config_from_fields({**PRESETS[preset], **overrides, "preset": preset}, "in the overrides")
 
 
 def saved_config(saved: dict[str, Any]) -> DQNConfig:
@@ -299,14 +293,18 @@ def saved_config(saved: dict[str, Any]) -> DQNConfig:
     or redefined later (`strong` took the stall cost in the ninth session). A field missing from an
     older checkpoint predates that field, and at its default it changes nothing.
     """
-    saved = dict(saved)
-    if "image_shape" in saved:
-        saved["image_shape"] = tuple(saved["image_shape"])
-    known = {f.name for f in dataclasses.fields(DQNConfig)}
-    unknown = sorted(set(saved) - known)
+    return _config_from_fields(saved, "in the checkpoint (this version does not know them)")
+
+
+def _config_from_fields(fields: dict[str, Any], where: str) -> DQNConfig:
+    """A DQNConfig from a field dict (a missing field takes its default), refusing names it lacks."""
+    names = {f.name for f in dataclasses.fields(DQNConfig)}
+    unknown = sorted(set(fields) - names)
     if unknown:
-        raise ValueError(f"checkpoint config has field(s) {unknown} this version does not know")
-    return DQNConfig(**saved)
+        raise ValueError(f"unknown DQNConfig field(s) {unknown} {where}; valid fields: {sorted(names - {'preset'})}")
+    if "image_shape" in fields:  # a list from YAML/JSON/argparse or a checkpoint
+        fields = {**fields, "image_shape": tuple(fields["image_shape"])}
+    return DQNConfig(**fields)
 
 
 def epsilon_at(episode: int, cfg: DQNConfig) -> float:
