@@ -16,6 +16,7 @@ sar_agent:
     reach_distance: 0.15
     learning_starts: -1
     gamma: -1.0
+    learning_rate: -1.0
     train_frequency: 0
     validation_episodes: -1
     control_mode: lockstep

@@ -82,6 +82,7 @@ class AgentNode(Node):
         learning_starts = self._declare("learning_starts", -1, "env steps before learning; -1 = preset",
                                         **_int(-1, 10_000_000))
         gamma = self._declare("gamma", -1.0, "discount factor; -1 = preset", **_float(-1.0, 1.0))
+        learning_rate = self._declare("learning_rate", -1.0, "Adam step size; -1 = preset", **_float(-1.0, 1.0))
         train_frequency = self._declare("train_frequency", 0, "env steps per gradient step; 0 = preset",
                                         **_int(0, 1000))
         validation_episodes = self._declare("validation_episodes", -1, "greedy validation episodes after "
@@ -125,6 +126,8 @@ class AgentNode(Node):
             overrides["learning_starts"] = int(learning_starts)
         if float(gamma) >= 0.0:
             overrides["gamma"] = float(gamma)
+        if float(learning_rate) >= 0.0:  # 0 reaches DQNConfig, which refuses it
+            overrides["learning_rate"] = float(learning_rate)
         if int(validation_episodes) >= 0:
             overrides["validation_episodes"] = int(validation_episodes)
         if int(train_frequency) > 0:

@@ -194,7 +194,7 @@ def test_ros_env_passes_check_env_and_matches_direct_env(tmp_path: Path) -> None
 def test_train_then_eval_through_the_launcher(tmp_path: Path) -> None:
     out = tmp_path / "run"
     text = launch("train", out, "episodes:=3", "max_steps:=30", "learning_starts:=20", "episodes_per_part:=2",
-                  "gamma:=0.5", "train_frequency:=3", "validation_episodes:=1", log=tmp_path / "train.log")
+                  "gamma:=0.5", "learning_rate:=0.0002", "train_frequency:=3", "validation_episodes:=1", log=tmp_path / "train.log")
     assert (out / "checkpoint.pt").is_file()
     rows = csv_rows(out / "episodes.csv")
     assert len(rows) == 3
@@ -208,6 +208,7 @@ def test_train_then_eval_through_the_launcher(tmp_path: Path) -> None:
     assert payload["learner"]["counters"]["gradient_steps"] > 0  # learning_starts reached the node
     assert payload["learner"]["config"]["gamma"] == 0.5  # and so did gamma
     assert payload["learner"]["config"]["train_frequency"] == 3  # and train_frequency
+    assert payload["learner"]["config"]["learning_rate"] == 0.0002  # and learning_rate
     # validation_episodes too: one greedy validation episode after part 1 (episodes 0-1), kept as best.pt
     assert [v["part"] for v in payload["validations"]] == [1]
     assert len(csv_rows(out / "validation.csv")) == 1 and (out / "best.pt").is_file()
