@@ -201,15 +201,11 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
 # period, gamma 0.9); they differ only in the learning algorithm.
 PRESETS: dict[str, dict[str, Any]] = {
     # The paper's modified DQN: vanilla max-target, MSE, single frame, no clipping.
-    # The paper gives no learning rate. Adam lr 1e-4 (Stable-Baselines3's and CleanRL's Atari
-    # default; data-efficient Rainbow's) with PyTorch's default eps, since the tenth session:
-    # greedy on 40 held-out arenas it beat 2.5e-4 (Mnih et al.'s RMSProp rate, `paper` until then,
-    # now `paper_lr25e5`) over six seeds (README, Results), with the same training success: the
-    # last weights of a run are what gets evaluated, and a smaller step moves them less between
-    # similar candidates (a likely reason, not a measured one).
+    # lr 2.5e-4 with PyTorch's default Adam eps: the usual DQN learning rate (Mnih et al.
+    # used 2.5e-4 with RMSProp); the paper gives no other value we could reproduce.
     "paper": dict(
         gamma=0.9,  # the paper gives none; why 0.9 rather than Mnih's 0.99: see below
-        learning_rate=1e-4,
+        learning_rate=2.5e-4,
         adam_eps=1e-8,
         double_q=False,
         dueling=False,
@@ -218,10 +214,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         max_grad_norm=None,
         reward_scale=1.0,
     ),
-    # Standard DQN fixes for a small sample budget. The lr `paper` had until the tenth session
-    # (`paper_lr25e5`), so that comparison isolates the algorithmic changes (not retried at 1e-4);
-    # Adam eps 1.5e-4 as in Rainbow/Dopamine, which damps the step size of rarely-updated weights;
-    # reward_scale 0.1 keeps TD errors mostly inside Huber's quadratic zone.
+    # Standard DQN fixes for a small sample budget. Same lr as `paper` so a comparison
+    # isolates the algorithmic changes; Adam eps 1.5e-4 as in Rainbow/Dopamine, which
+    # damps the step size of rarely-updated weights; reward_scale 0.1 keeps TD errors
+    # mostly inside Huber's quadratic zone.
     "strong": dict(
         gamma=0.9,
         learning_rate=2.5e-4,
@@ -240,14 +236,12 @@ PRESETS: dict[str, dict[str, Any]] = {
 # error of the best at 0.99 (0.97 for n = 3) but clearly below it at 0.9 (0.73), so the learned
 # values tell the loop apart. The distance reward is dense, so a 10-step horizon (~0.6 m of
 # driving) still sees past a detour round a box. Greedy on 40 held-out arenas: `strong` 80 %
-# (125.8 steps, before the stall cost) against 52.5 % at 0.99, `paper_lr25e5` 60 % (225.7 steps) against
+# (125.8 steps, before the stall cost) against 52.5 % at 0.99, `paper` 60 % (225.7 steps) against
 # 28 % (README).
 #
-# `paper` up to the ninth session: Adam lr 2.5e-4.
-PRESETS["paper_lr25e5"] = {**PRESETS["paper"], "learning_rate": 2.5e-4}
 # Earlier definitions, all at gamma 0.99, kept to reproduce their rows in README's Results.
 _GAMMA_099 = {"gamma": 0.99}
-PRESETS["paper_gamma099"] = {**PRESETS["paper_lr25e5"], **_GAMMA_099}  # `paper` of the first two sessions
+PRESETS["paper_gamma099"] = {**PRESETS["paper"], **_GAMMA_099}  # `paper` of the first two sessions
 # The learning algorithm of `strong` on fewer frames: a greedy single-frame policy repeats itself
 # when the view does not change (stuck against a box), and motion between frames tells it apart
 # (README, Results: 42.5 % greedy on one frame, 72.5 % on two).

@@ -77,10 +77,7 @@ def test_presets_match_their_definitions() -> None:
     assert (paper.double_q, paper.dueling, paper.n_step, paper.loss, paper.max_grad_norm) == (
         False, False, 1, "mse", None,
     )
-    assert paper.learning_rate == 1e-4 and paper.reward_scale == 1.0
-    assert strong.learning_rate == 2.5e-4
-    # `paper` took lr 1e-4 in the tenth session; its definition before differs in that field only.
-    assert make_config("paper_lr25e5") == dataclasses.replace(paper, preset="paper_lr25e5", learning_rate=2.5e-4)
+    assert paper.learning_rate == 2.5e-4 and paper.reward_scale == 1.0
     assert (strong.double_q, strong.dueling, strong.n_step, strong.loss, strong.max_grad_norm) == (
         True, True, 3, "huber", 10.0,
     )
@@ -103,8 +100,8 @@ def test_presets_match_their_definitions() -> None:
 
 
 def test_earlier_variants_keep_the_configs_they_were_measured_with() -> None:
-    assert make_config("paper_gamma099") == dataclasses.replace(make_config("paper_lr25e5"),
-                                                                preset="paper_gamma099", gamma=0.99)
+    assert make_config("paper_gamma099") == dataclasses.replace(make_config("paper"), preset="paper_gamma099",
+                                                                gamma=0.99)
     strong = make_config("strong")
     expected = {"strong_gamma099": (0.99, 2, True), "strong_stacked": (0.99, 2, False),
                 "strong_single": (0.99, 1, False), "strong_4frames": (0.99, 4, True)}
@@ -119,7 +116,7 @@ def test_earlier_variants_keep_the_configs_they_were_measured_with() -> None:
 def test_make_config_overrides_and_rejects_unknowns() -> None:
     assert make_config("strong", seed=7).seed == 7
     assert make_config("paper", image_shape=[20, 30, 3]).image_shape == (20, 30, 3)
-    with pytest.raises(ValueError, match="valid presets: paper, paper_gamma099, paper_lr25e5, strong"):
+    with pytest.raises(ValueError, match="valid presets: paper, paper_gamma099, strong"):
         make_config("rainbow")
     with pytest.raises(ValueError, match="lr"):
         make_config("paper", lr=1e-3)
