@@ -194,7 +194,8 @@ def test_ros_env_passes_check_env_and_matches_direct_env(tmp_path: Path) -> None
 def test_train_then_eval_through_the_launcher(tmp_path: Path) -> None:
     out = tmp_path / "run"
     text = launch("train", out, "episodes:=3", "max_steps:=30", "learning_starts:=20", "episodes_per_part:=2",
-                  "gamma:=0.5", "learning_rate:=0.0002", "train_frequency:=3", "validation_episodes:=1", log=tmp_path / "train.log")
+                  "gamma:=0.5", "learning_rate:=0.0002", "train_frequency:=3", "validation_episodes:=1",
+                  log=tmp_path / "train.log")
     assert (out / "checkpoint.pt").is_file()
     rows = csv_rows(out / "episodes.csv")
     assert len(rows) == 3
