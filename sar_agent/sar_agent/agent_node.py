@@ -17,9 +17,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from sar_agent.bag import RecordPolicy
 from sar_agent.dqn import PRESETS, make_config
+from sar_agent.interrupts import InterruptOnce
 from sar_agent.recording import EpisodeRecorder
 from sar_agent.ros_env import RosEnv, RosEnvConfig, publish
 from sar_agent.task import TaskConfig
@@ -145,7 +147,7 @@ class AgentNode(Node):
                   "q_values": ",".join(f"{q:.5f}" for q in record.q_values),
                   "distance": f"{record.distance:.5f}"}
         msg = _status(names.STEP_STATUS_NAME, names.STEP_KEYS, values, record.stamp_ns)
-        publish(self._step_pub, msg, self.context)  # Ctrl-C in a terminal reaches the agent mid-step
+        publish(self._step_pub, msg, self.context)  # the context may be shut down from outside
         self.recorder.record(names.TOPIC_AGENT_STEP, msg, record.stamp_ns)
 
     def on_episode_end(self, record: EpisodeRecord) -> None:
@@ -156,7 +158,7 @@ class AgentNode(Node):
                   "steps_per_second": f"{record.steps_per_second:.2f}", "wall_time": f"{record.wall_time:.3f}"}
         stamp_ns = self.env.stamp_ns  # the episode's last observation
         msg = _status(names.EPISODE_STATUS_NAME, names.EPISODE_KEYS, values, stamp_ns)
-        publish(self._episode_pub, msg, self.context)  # Ctrl-C in a terminal reaches the agent mid-step
+        publish(self._episode_pub, msg, self.context)  # the context may be shut down from outside
         self.recorder.record(names.TOPIC_AGENT_EPISODE, msg, stamp_ns)
         self.recorder.end_episode()
 
@@ -193,7 +195,17 @@ def spin_quietly(executor: SingleThreadedExecutor) -> None:
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
+    # Our handlers, not rclpy's: Ctrl-C or SIGTERM interrupts the main thread once and leaves the
+    # context valid for the tables, the last status and the bag's close (sar_agent.interrupts).
+    with InterruptOnce(name=names.AGENT_NODE_NAME) as interrupts:
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except KeyboardInterrupt:
+            return 130
+        return _run(interrupts)
+
+
+def _run(interrupts: InterruptOnce) -> int:
     node: AgentNode | None = None
     executor = SingleThreadedExecutor()
     spinner = threading.Thread(target=spin_quietly, args=(executor,), daemon=True)
@@ -213,11 +225,11 @@ def main(args: list[str] | None = None) -> int:
             runner.execute()
         except (KeyboardInterrupt, ExternalShutdownException):
             interrupted = True  # Ctrl-C mid-step: still the tables of the episodes done so far
+        interrupts.disarm()  # nothing below may be cut short by a second Ctrl-C
         stopped = interrupted or not runner.complete  # shut down from outside before the end
-        # After Ctrl-C the node's logger cannot publish to /rosout (rcl prints "publisher's context
-        # is invalid" for every line), even while the context still reads ok during its shutdown:
-        # the tables go to stderr alone.
-        report(runner, _console_log if stopped else log)
+        # A context shut down from outside (not by our signal handlers) can no longer publish to
+        # /rosout, and rcl would print an error for every line: then the tables go to stderr alone.
+        report(runner, log if rclpy.ok() else _console_log)
         if stopped:
             code = 130
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -226,6 +238,7 @@ def main(args: list[str] | None = None) -> int:
         (node.get_logger().fatal if node else print)(f"agent failed: {type(error).__name__}: {error}")
         code = 1
     finally:
+        interrupts.disarm()
         executor.shutdown()
         if spinner.is_alive():  # no thread may be inside rclpy while the node and context go away
             spinner.join(timeout=5.0)

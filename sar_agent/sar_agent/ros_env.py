@@ -46,7 +46,8 @@ MessageTap = Callable[[str, Any, int], None]
 
 
 def publish(publisher: Any, msg: Any, context: Any) -> None:
-    """``publisher.publish(msg)``; failing on a shut-down context (Ctrl-C) is a shutdown
+    """``publisher.publish(msg)``; failing on a shut-down context (Ctrl-C under rclpy.init's default
+    signal handlers, which agent_node does not use) is a shutdown
     (``ExternalShutdownException``), not an ``RCLError`` failure of the node."""
     try:
         publisher.publish(msg)
@@ -202,7 +203,7 @@ class RosEnv(gym.Env):
 
     # --- waiting ---------------------------------------------------------------------------
     def _check_running(self) -> None:
-        """A shut-down context (Ctrl-C) ends the episode at once, not as an observation timeout."""
+        """A shut-down context (Ctrl-C under rclpy's handlers) ends the episode at once, not as a timeout."""
         if not self.node.context.ok():
             raise ExternalShutdownException()
 

@@ -57,6 +57,8 @@ LAUNCHER = REPO / "launch_scripts" / "sar_launch.py"
 LAUNCH_XML = REPO / "sar_agent" / "launch" / "train.launch.xml"
 SOURCES = [REPO / "sar_msgs_py", REPO / "sar_sim", REPO / "sar_agent"]
 EPISODE_LINE = re.compile(r"\[(train|eval)\] part \d+ ep +(\d+)/(\d+)")
+# A line from a node's logger (rcutils' console format), not a bare print to the terminal.
+NODE_LOG_LINE = r"\[INFO\] \[\d+\.\d+\] \[{name}\]: {text}"
 
 
 # --- helpers ------------------------------------------------------------------------------------
@@ -455,8 +457,12 @@ def test_launcher_forwards_sigint_and_leaves_a_loadable_checkpoint(tmp_path: Pat
     assert not any(alive(pid) for pid in nodes)
     assert "sar_launch: interrupted" in output
     assert "agent failed" not in output, output[-4000:]  # Ctrl-C is not a failure of the agent
-    # The tables of the episodes done so far, without rcl errors from logging after shutdown.
-    assert "Table 2 (train)" in output and "rosout" not in output, output[-4000:]
+    # The tables of the episodes done so far, logged through the node's logger (so to /rosout as
+    # well: the agent keeps its context until it has reported, sar_agent.interrupts), and without
+    # rcl's errors from logging on a shut-down context.
+    table_line = NODE_LOG_LINE.format(name=names.AGENT_NODE_NAME, text=r"Table 2 \(train\)")
+    assert re.search(table_line, output), output[-4000:]
+    assert "rosout" not in output, output[-4000:]
 
     payload = load_checkpoint(out / "checkpoint.pt")
     rows = csv_rows(out / "episodes.csv")
