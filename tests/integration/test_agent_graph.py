@@ -226,6 +226,25 @@ def test_train_then_eval_through_the_launcher(tmp_path: Path) -> None:
     assert load_checkpoint(out / "checkpoint.pt")["next_episode"] == 3  # evaluation does not train
 
 
+def test_paper_protocol_script_chains_train_evaluations_and_random(tmp_path: Path) -> None:
+    """launch_scripts/paper_protocol.sh end to end, on sizes a test can afford (the same chain)."""
+    out = tmp_path / "run"
+    args = ["bash", str(REPO / "launch_scripts" / "paper_protocol.sh"), "paper", str(out),
+            "-p", "episodes:=2", "-p", "max_steps:=20", "-p", "learning_starts:=10"]
+    log = tmp_path / "protocol.log"
+    with log.open("w") as handle:
+        done = subprocess.run(args, env=child_env(SAR_EVAL_SIZES="1 2", SAR_RANDOM_EPISODES="1"), stdout=handle,
+                              stderr=subprocess.STDOUT, timeout=240, cwd=tmp_path)
+    assert done.returncode == 0, tail(log)
+    assert len(csv_rows(out / "episodes.csv")) == 2  # -p after the script's episodes:=400 wins
+    assert (out / "train_wall_time.txt").read_text().startswith("training wall time: ")
+    for stem, mode, episodes, step_limit in (("eval_1", "eval", 1, 400), ("eval_2", "eval", 2, 400),
+                                             ("random_1", "random", 1, 400)):
+        summary = json.loads((out / f"{stem}_summary.json").read_text())
+        assert (summary["mode"], summary["table2"]["episodes"], summary["step_limit"]) == (mode, episodes, step_limit)
+    assert not list(out.glob("eval_40*")) and not list(out.glob("eval_100*"))
+
+
 # --- (3) malformed input at the agent ------------------------------------------------------------
 class FakeSimulator:
     """A "simulator" in the test process: good observations on reset; on commands garbage (mode 'bad'),
