@@ -16,35 +16,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from sar_agent.dqn import DQNLearner, make_config
+from sar_agent.dqn import make_config
 from sar_agent.envs import DirectEnv
-from sar_agent.failures import REACHED, classify_episode, count_modes
-from sar_agent.task import stalled
-from sar_agent.trainer import CHECKPOINT_NAME, EVAL, EVAL_SEED_OFFSET, FrameStack, RunConfig, learner_from_checkpoint
-
-STEP_LIMIT = RunConfig(mode=EVAL).step_limit  # the paper's evaluation limit (400)
-
-
-def replay_episode(env: DirectEnv, learner: DQNLearner, arena_seed: int, index: int
-                   ) -> tuple[str, int, float, int]:
-    """(failure mode, steps, final distance, stalled steps) of one greedy episode."""
-    obs, info = env.reset(options={"arena_seed": arena_seed, "arena_index": index, "max_steps": STEP_LIMIT})
-    frames = FrameStack(learner.cfg.frame_stack)
-    observation = frames.reset(obs)
-    actions: list[int] = []
-    positions: list[tuple[float, float]] = []
-    pose, stalled_steps = info["pose"], 0
-    terminated = truncated = False
-    while not (terminated or truncated):
-        action, _ = learner.act(observation, 0.0)
-        obs, _, terminated, truncated, info = env.step(action)
-        observation = frames.push(obs)
-        actions.append(action)
-        positions.append(info["pose"][:2])
-        stalled_steps += stalled(pose, info["pose"])
-        pose = info["pose"]
-    mode = classify_episode(bool(info["success"]), actions, positions)
-    return mode, len(actions), float(info["distance"]), stalled_steps
+from sar_agent.failures import REACHED, count_modes
+from sar_agent.replays import replay_episode
+from sar_agent.trainer import CHECKPOINT_NAME, EVAL_SEED_OFFSET, learner_from_checkpoint
 
 
 def main(argv: list[str]) -> int:
@@ -58,11 +34,11 @@ def main(argv: list[str]) -> int:
     modes, total_steps, total_stalled = [], 0, 0
     try:
         for index in range(args.episodes):
-            mode, steps, distance, stalled_steps = replay_episode(env, learner, args.eval_seed, index)
-            modes.append(mode)
-            total_steps, total_stalled = total_steps + steps, total_stalled + stalled_steps
-            print(f"arena {index:3d}: {mode:9s} steps {steps:3d} stalled {stalled_steps:3d} "
-                  f"final distance {distance:.2f} m")
+            replay = replay_episode(env, learner, args.eval_seed, index)
+            modes.append(replay.mode)
+            total_steps, total_stalled = total_steps + replay.steps, total_stalled + replay.stalled_steps
+            print(f"arena {index:3d}: {replay.mode:9s} steps {replay.steps:3d} stalled {replay.stalled_steps:3d} "
+                  f"final distance {replay.final_distance:.2f} m")
     finally:
         env.close()
     counts = count_modes(modes)

@@ -11,6 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 from sar_agent.envs import ArenaSequence, DirectEnv, task_for_episode
 from sar_agent.task import ACTIONS, TaskConfig
+from sar_msgs_py.epuck import WheelSpeeds
 from sar_sim.arena import generate_arena
 from sar_sim.config import SimConfig
 
@@ -197,3 +198,48 @@ def test_returned_observations_are_not_shared(env: DirectEnv) -> None:
     rendered = env.render()
     assert rendered is not None and not np.shares_memory(rendered, step_obs)
     np.testing.assert_array_equal(rendered, step_obs)
+
+
+# --- wheel noise (launch_scripts/eval_noise.py) ----------------------------------------------------
+@pytest.mark.parametrize("bad", [-1e-9, 0.2, math.nan, math.inf])
+def test_wheel_noise_is_checked(bad: float) -> None:
+    with pytest.raises(ValueError, match="wheel_noise must be in"):
+        DirectEnv(wheel_noise=bad)
+
+
+def commanded_speeds(env: DirectEnv, monkeypatch: pytest.MonkeyPatch, seed: int) -> list[tuple[float, float]]:
+    """The wheel speeds the world is asked for over ACTION_SEQUENCE after reset(seed)."""
+    sent: list[tuple[float, float]] = []
+    env.reset(seed=seed)
+    world_step = env._world.step
+
+    def spy(speeds: WheelSpeeds) -> None:
+        sent.append((speeds.left, speeds.right))
+        world_step(speeds)
+
+    monkeypatch.setattr(env._world, "step", spy)
+    rollout(env, ACTION_SEQUENCE)
+    monkeypatch.undo()
+    return sent
+
+
+def test_wheel_noise_scales_down_within_its_bound_and_follows_the_seed(monkeypatch: pytest.MonkeyPatch) -> None:
+    noise = 0.05
+    env = DirectEnv(wheel_noise=noise)
+    try:
+        first = commanded_speeds(env, monkeypatch, seed=4)
+        again = commanded_speeds(env, monkeypatch, seed=4)
+        other = commanded_speeds(env, monkeypatch, seed=5)
+    finally:
+        env.close()
+    exact = [(ACTIONS[a].wheels.left, ACTIONS[a].wheels.right) for a in ACTION_SEQUENCE]
+    for speeds, wanted in zip(first, exact):
+        for got, want in zip(speeds, wanted):
+            factor = got / want
+            assert 1.0 - noise <= factor <= 1.0 and factor != 1.0  # never above the motor limit
+    assert first == again and first != other  # Gymnasium seeding: reset(seed=...) fixes the draws
+
+
+def test_no_wheel_noise_sends_the_action_table_exactly(env: DirectEnv, monkeypatch: pytest.MonkeyPatch) -> None:
+    assert commanded_speeds(env, monkeypatch, seed=4) == [(ACTIONS[a].wheels.left, ACTIONS[a].wheels.right)
+                                                         for a in ACTION_SEQUENCE]

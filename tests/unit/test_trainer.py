@@ -241,6 +241,20 @@ def test_failure_modes_script_replays_a_checkpoint(trained: dict[str, Any], caps
                          f"{steps} ({int(stalled_steps) / int(steps):.1%})")
 
 
+def test_eval_noise_script_replicates_one_evaluation(trained: dict[str, Any], capsys: pytest.CaptureFixture) -> None:
+    """launch_scripts/eval_noise.py: an exact and a perturbed greedy replica of one arena, and its summary."""
+    script = load_script("eval_noise")
+    assert script.main([str(trained["out"]), "--episodes", "1", "--replicas", "2", "--wheel-noise", "0.01"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    exact, perturbed = (int(re.fullmatch(rf"replica {r}( \(exact\))?: (\d)/1 = .*%", lines[1 + r]).group(2))
+                        for r in (0, 1))
+    assert lines[3] == f"per arena, replicas that reached the victim (of 2): {exact + perturbed}"
+    assert lines[4].endswith(f"arenas the replicas disagree on: {int(exact != perturbed)} of 1")
+    assert lines[5].startswith("standard error of one 1-arena greedy rate from the perturbations alone: ")
+    with pytest.raises(SystemExit):
+        script.main([str(trained["out"]), "--replicas", "1"])  # nothing to compare with
+
+
 def test_eval_defaults_to_400_steps_and_offset_seed(trained: dict[str, Any], tmp_path: Path) -> None:
     env = SpyEnv(cap=3)  # the env is told 400; the spy keeps the test short
     run = RunConfig(mode="eval", eval_episodes=1, seed=5, output_dir=tmp_path,
