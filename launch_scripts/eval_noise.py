@@ -25,7 +25,7 @@ from pathlib import Path
 from sar_agent.dqn import make_config
 from sar_agent.envs import DirectEnv
 from sar_agent.replays import OutcomeSpread, replay_episode
-from sar_agent.trainer import CHECKPOINT_NAME, EVAL_SEED_OFFSET, learner_from_checkpoint
+from sar_agent.trainer import CHECKPOINT_NAME, EVAL, EVAL_SEED_OFFSET, RunConfig, learner_from_checkpoint
 
 # Replica r, arena i is reset with seed r * SEED_STRIDE + i: every (replica, arena) has its own
 # perturbation, reproducible, and a rerun with more replicas or arenas keeps the ones before.
@@ -48,14 +48,20 @@ def replicate(run: Path, episodes: int, replicas: int, wheel_noise: float, eval_
     return OutcomeSpread.of(rows)
 
 
+def ros_log(episodes: int) -> str:
+    """The log the run's greedy evaluation on as many arenas wrote (trainer's naming)."""
+    return f"{RunConfig(mode=EVAL, eval_episodes=episodes).run_stem}.csv"
+
+
 def ros_outcomes(run: Path, episodes: int, eval_seed: int) -> list[bool] | None:
     """The run's greedy evaluation through ROS on the same arenas, if it has one."""
-    path = run / f"eval_{episodes}.csv"
-    if eval_seed != EVAL_SEED_OFFSET or not path.exists():
+    path = run / ros_log(episodes)
+    if not path.exists():
         return None
     with path.open() as handle:
         rows = sorted(csv.DictReader(handle), key=lambda r: int(r["arena_index"]))
-    if [int(r["arena_index"]) for r in rows] != list(range(episodes)):
+    # The arenas that log drove, from the log itself (it may come from another -p eval_seed).
+    if [(int(r["arena_seed"]), int(r["arena_index"])) for r in rows] != [(eval_seed, i) for i in range(episodes)]:
         return None
     return [r["success"] == "True" for r in rows]
 
@@ -73,8 +79,8 @@ def main(argv: list[str]) -> int:
     print(f"{args.run}: {args.episodes} arenas of seed {args.eval_seed}, {args.replicas} greedy replicas "
           f"(0 exact, the others with wheel noise {args.wheel_noise:g})", flush=True)
     spread = replicate(args.run, args.episodes, args.replicas, args.wheel_noise, args.eval_seed)
-    counts = [round(p * args.replicas) for p in spread.arena_frequencies]
-    print(f"per arena, replicas that reached the victim (of {args.replicas}): " + " ".join(map(str, counts)))
+    print(f"per arena, replicas that reached the victim (of {args.replicas}): "
+          + " ".join(map(str, spread.arena_counts)))
     print(f"mean over replicas {spread.mean_rate:.1%}; arenas the replicas disagree on: "
           f"{spread.undecided_arenas} of {args.episodes}")
     print(f"standard error of one {args.episodes}-arena greedy rate from the perturbations alone: "
@@ -84,8 +90,8 @@ def main(argv: list[str]) -> int:
     if ros is not None:
         exact = spread.successes[0]
         differ = [i for i in range(args.episodes) if ros[i] != exact[i]]
-        undecided = sum(0 < counts[i] < args.replicas for i in differ)
-        print(f"through ROS (eval_{args.episodes}.csv): {sum(ros)}/{args.episodes} = {sum(ros) / args.episodes:.1%}; "
+        undecided = len(set(differ) & set(spread.undecided_indices))
+        print(f"through ROS ({ros_log(args.episodes)}): {sum(ros)}/{args.episodes} = {sum(ros) / args.episodes:.1%}; "
               f"it differs from the exact replica in {len(differ)} arenas, {undecided} of them disagreed on "
               f"by the replicas too")
     return 0

@@ -78,18 +78,27 @@ class OutcomeSpread:
         return [sum(row) / self.arenas for row in self.successes]
 
     @property
+    def arena_counts(self) -> list[int]:
+        """Per arena, how many replicas reached the victim."""
+        return [sum(column) for column in zip(*self.successes)]
+
+    @property
     def arena_frequencies(self) -> list[float]:
         """Per arena, the fraction of replicas that reached the victim: p_i."""
-        return [sum(column) / len(self.successes) for column in zip(*self.successes)]
+        return [count / len(self.successes) for count in self.arena_counts]
 
     @property
     def mean_rate(self) -> float:
         return sum(self.arena_frequencies) / self.arenas
 
     @property
-    def undecided_arenas(self) -> int:
+    def undecided_indices(self) -> list[int]:
         """Arenas where the replicas disagree: the outcome there is not fixed by the weights."""
-        return sum(0.0 < p < 1.0 for p in self.arena_frequencies)
+        return [i for i, count in enumerate(self.arena_counts) if 0 < count < len(self.successes)]
+
+    @property
+    def undecided_arenas(self) -> int:
+        return len(self.undecided_indices)
 
     @property
     def perturbation_se(self) -> float:

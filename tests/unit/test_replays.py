@@ -13,7 +13,9 @@ def test_spread_of_two_replicas_by_hand() -> None:
     spread = OutcomeSpread.of([[1, 1, 0, 0], [1, 0, 0, 1]])
     assert spread.arenas == 4
     assert spread.replica_rates == [0.5, 0.5]
+    assert spread.arena_counts == [2, 1, 0, 1]
     assert spread.arena_frequencies == [1.0, 0.5, 0.0, 0.5]
+    assert spread.undecided_indices == [1, 3]
     assert spread.mean_rate == 0.5
     assert spread.undecided_arenas == 2
     assert spread.perturbation_se == pytest.approx(math.sqrt(0.25 + 0.25) / 4)
