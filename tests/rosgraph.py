@@ -11,7 +11,24 @@ from typing import Iterator
 
 import rclpy
 from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+
+def spin_until(executor: SingleThreadedExecutor, stop: threading.Event) -> None:
+    """``executor.spin()`` until ``stop`` is set, surviving entities destroyed under it.
+
+    A test that destroys a subscription while the executor waits on it makes that one wait fail
+    with InvalidHandle ("destruction was requested"); the next wait no longer holds it. Without
+    the retry the spin thread dies, and every later test sharing it hears nothing.
+    """
+    while executor.context.ok() and not stop.is_set():
+        try:
+            executor.spin_once(timeout_sec=0.1)
+        except InvalidHandle:
+            continue
+        except ExternalShutdownException:
+            return
 
 
 @contextlib.contextmanager
@@ -20,18 +37,15 @@ def ros_graph() -> Iterator[tuple[Context, SingleThreadedExecutor]]:
     context = Context()
     rclpy.init(context=context)
     executor = SingleThreadedExecutor(context=context)
-
-    def spin() -> None:
-        with contextlib.suppress(ExternalShutdownException):
-            executor.spin()
-
-    thread = threading.Thread(target=spin, daemon=True)
+    stop = threading.Event()
+    thread = threading.Thread(target=spin_until, args=(executor, stop), daemon=True)
     thread.start()
     try:
         yield context, executor
     finally:
-        executor.shutdown(timeout_sec=5.0)
+        stop.set()
         thread.join(timeout=10.0)
+        executor.shutdown(timeout_sec=5.0)
         for node in list(executor.get_nodes()):
             node.destroy_node()
         rclpy.try_shutdown(context=context)

@@ -36,6 +36,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
+from rosgraph import spin_until
 from sar_msgs_py import epuck
 from sar_msgs_py.conversions import image_to_array, time_to_nanoseconds
 from sar_sim.arena import generate_arena
@@ -93,7 +94,8 @@ class Ros:
         self.node = rclpy.create_node("sim_node_test_client", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=spin_until, args=(self.executor, self._stop), daemon=True)
         self._thread.start()
         self._clients: dict[tuple[type, str], object] = {}
 
@@ -110,8 +112,9 @@ class Ros:
         return future.result()
 
     def close(self) -> None:
-        self.executor.shutdown()
+        self._stop.set()
         self._thread.join(timeout=5.0)
+        self.executor.shutdown()
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
 
