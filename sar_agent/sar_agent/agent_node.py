@@ -38,6 +38,19 @@ def _float(low: float, high: float) -> dict[str, Any]:
     return {"floating_point_range": [FloatingPointRange(from_value=low, to_value=high, step=0.0)]}
 
 
+# Learner fields a ROS parameter may override: (name, unset, description, range). The unset default
+# lies outside the field's valid values and keeps the preset's; any other value goes to DQNConfig,
+# which refuses what it cannot take (learning_rate 0, gamma -0.5) with a clear error.
+LEARNER_OVERRIDES: tuple[tuple[str, int | float, str, dict[str, Any]], ...] = (
+    ("learning_starts", -1, "env steps before learning; -1 = preset", _int(-1, 10_000_000)),
+    ("gamma", -1.0, "discount factor; -1 = preset", _float(-1.0, 1.0)),
+    ("learning_rate", -1.0, "Adam step size; -1 = preset", _float(-1.0, 1.0)),
+    ("train_frequency", 0, "env steps per gradient step; 0 = preset", _int(0, 1000)),
+    ("validation_episodes", -1, "greedy validation episodes after each part (model selection, best.pt); "
+     "-1 = preset", _int(-1, 100_000)),
+)
+
+
 def _status(name: str, keys: tuple[str, ...], values: dict[str, Any], stamp_ns: int) -> DiagnosticArray:
     status = DiagnosticStatus(level=DiagnosticStatus.OK, name=name)
     status.values = [KeyValue(key=k, value=str(values[k])) for k in keys]
@@ -81,15 +94,8 @@ class AgentNode(Node):
                                      **_float(0.0, 1.0))
         self.reach_distance = float(self._declare("reach_distance", TaskConfig().reach_distance,
                                                   "m, success radius", **_float(0.05, 1.0)))
-        learning_starts = self._declare("learning_starts", -1, "env steps before learning; -1 = preset",
-                                        **_int(-1, 10_000_000))
-        gamma = self._declare("gamma", -1.0, "discount factor; -1 = preset", **_float(-1.0, 1.0))
-        learning_rate = self._declare("learning_rate", -1.0, "Adam step size; -1 = preset", **_float(-1.0, 1.0))
-        train_frequency = self._declare("train_frequency", 0, "env steps per gradient step; 0 = preset",
-                                        **_int(0, 1000))
-        validation_episodes = self._declare("validation_episodes", -1, "greedy validation episodes after "
-                                            "each part (model selection, best.pt); -1 = preset",
-                                            **_int(-1, 100_000))
+        learner_overrides = {name: value for name, unset, description, value_range in LEARNER_OVERRIDES
+                             if (value := self._declare(name, unset, description, **value_range)) != unset}
         # Dynamically typed: `-p record:=off` arrives as YAML boolean false.
         record = self._declare("record", "light", "all | light (frames every frames_every-th training "
                                "episode and all evaluation) | eval_only | off", dynamic_typing=True)
@@ -123,17 +129,8 @@ class AgentNode(Node):
                                      "image_shape": (int(height), int(width), 3),
                                      "episodes_per_part": int(per_part_),
                                      # The paper decays epsilon over the first half of each part.
-                                     "epsilon_decay_episodes": int(per_part_) // 2}
-        if int(learning_starts) >= 0:
-            overrides["learning_starts"] = int(learning_starts)
-        if float(gamma) >= 0.0:
-            overrides["gamma"] = float(gamma)
-        if float(learning_rate) >= 0.0:  # 0 reaches DQNConfig, which refuses it
-            overrides["learning_rate"] = float(learning_rate)
-        if int(validation_episodes) >= 0:
-            overrides["validation_episodes"] = int(validation_episodes)
-        if int(train_frequency) > 0:
-            overrides["train_frequency"] = int(train_frequency)
+                                     "epsilon_decay_episodes": int(per_part_) // 2,
+                                     **learner_overrides}
         self.bag_folder = Path(bag_dir) if bag_dir else Path("bags") / run.output_dir.name / run.run_stem
         return run, env, overrides
 

@@ -40,8 +40,9 @@ from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
 from rosgraph import ros_graph
+from sar_agent.agent_node import LEARNER_OVERRIDES
 from sar_agent.checkpoint import load_checkpoint
-from sar_agent.dqn import DQNLearner
+from sar_agent.dqn import DQNLearner, make_config
 from sar_agent.envs import DirectEnv
 from sar_agent.replay import ReplayJournal
 from sar_agent.ros_env import RosEnv, RosEnvConfig, publish
@@ -501,19 +502,50 @@ from rclpy.node import Node
 rclpy.init(args=sys.argv)
 from sar_agent.agent_node import AgentNode
 node, bare = AgentNode(), Node("bare_probe")
-print(json.dumps({"declared": {n: p.value for n, p in node._parameters.items()}, "framework": sorted(bare._parameters)}))
+print(json.dumps({"declared": {n: p.value for n, p in node._parameters.items()}, "framework": sorted(bare._parameters),
+                  "overrides": node.overrides}))
 """
 
 
-def agent_parameters(cwd: Path, *ros_args: str) -> tuple[dict, set[str]]:
-    """AgentNode's declared parameters and their values, and what every rclpy node declares anyway."""
+def probe_agent_node(cwd: Path, *ros_args: str) -> dict:
+    """What an AgentNode built with these ROS arguments declared and hands to make_config."""
     env = child_env(PYTHONPATH=os.pathsep.join(str(p) for p in SOURCES))
     args = [sys.executable, "-c", PARAMETER_PROBE] + (["--ros-args", *ros_args] if ros_args else [])
     # cwd: the node may create its run/bag folders relative to it.
     done = subprocess.run(args, env=env, capture_output=True, text=True, timeout=90, cwd=cwd)
     assert done.returncode == 0, done.stderr[-4000:]
-    result = json.loads(done.stdout.strip().splitlines()[-1])
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def agent_parameters(cwd: Path, *ros_args: str) -> tuple[dict, set[str]]:
+    """AgentNode's declared parameters and their values, and what every rclpy node declares anyway."""
+    result = probe_agent_node(cwd, *ros_args)
     return result["declared"], set(result["framework"])
+
+
+def test_learner_parameters_override_the_preset_only_when_set(tmp_path: Path) -> None:
+    learner_fields = {name for name, *_ in LEARNER_OVERRIDES}
+    assert learner_fields == {"learning_starts", "gamma", "learning_rate", "train_frequency", "validation_episodes"}
+    unset = probe_agent_node(tmp_path)["overrides"]  # the node's own fields, no learner field
+    assert set(unset) == {"preset", "seed", "image_shape", "episodes_per_part", "epsilon_decay_episodes"}, unset
+
+    given = probe_agent_node(tmp_path, "-p", "preset:=strong", "-p", "gamma:=0.8", "-p", "learning_rate:=0.0001",
+                             "-p", "train_frequency:=8", "-p", "learning_starts:=0",
+                             "-p", "validation_episodes:=0")["overrides"]
+    assert {k: given[k] for k in learner_fields} == {"gamma": 0.8, "learning_rate": 0.0001, "train_frequency": 8,
+                                                     "learning_starts": 0, "validation_episodes": 0}
+    dqn = make_config(**given)
+    assert (dqn.preset, dqn.gamma, dqn.learning_rate, dqn.train_frequency) == ("strong", 0.8, 0.0001, 8)
+    assert dqn.double_q  # the rest is the preset's
+
+
+def test_an_invalid_learner_parameter_fails_the_node_with_the_reason(tmp_path: Path) -> None:
+    # Inside the declared range but not a valid discount: refused, never silently replaced by the preset's.
+    done = subprocess.run([str(BIN / "agent_node"), "--ros-args", "-p", "gamma:=-0.5", "-p", "record:=off",
+                           "-p", f"output_dir:={tmp_path / 'run'}"],
+                          env=child_env(), capture_output=True, text=True, timeout=90, cwd=tmp_path)
+    assert done.returncode == 1, (done.returncode, done.stderr[-4000:])
+    assert "gamma must be in [0, 1], got -0.5" in done.stderr, done.stderr[-4000:]
 
 
 def sim_parameters(node: Node) -> dict:
