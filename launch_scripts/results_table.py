@@ -27,9 +27,14 @@ def load(path: Path) -> dict | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
+def percent(rate: float) -> str:
+    return f"{100 * rate:.1f}".removesuffix(".0")
+
+
 def row(name: str, table2: dict, wall: str) -> tuple[str, ...]:
     minimum = table2["minimum_steps"]
-    return (name, f"{table2['success_rate']:.0%}", f"{table2['average_steps']:.2f}",
+    # One decimal where it takes one: 17 of 40 is 42.5 %, which a whole percent would show as 42.
+    return (name, f"{percent(table2['success_rate'])}%", f"{table2['average_steps']:.2f}",
             "-" if minimum is None or (isinstance(minimum, float) and math.isnan(minimum)) else f"{minimum:.0f}",
             wall)
 
@@ -37,10 +42,6 @@ def row(name: str, table2: dict, wall: str) -> tuple[str, ...]:
 def configuration(run: Path) -> str:
     """The run's configuration: its folder name without a `_seedN` suffix."""
     return re.sub(r"_seed\d+$", "", run.name)
-
-
-def percent(rate: float) -> str:
-    return f"{100 * rate:.1f}".removesuffix(".0")
 
 
 def seed_table(runs: list[Path]) -> list[str]:

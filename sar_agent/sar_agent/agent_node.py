@@ -175,7 +175,7 @@ def report(runner: Runner, log: Any) -> None:
             log(f"best.pt holds the weights of part {runner.best_validation['part']}")
     summary = summarize(records)
     log(f"Table 2 ({runner.run.mode}): episodes {summary['episodes']} | average steps "
-        f"{summary['average_steps']:.2f} | success rate {summary['success_rate']:.0%} | "
+        f"{summary['average_steps']:.2f} | success rate {100 * summary['success_rate']:.1f}% | "
         f"minimum steps {summary['minimum_steps']}")
 
 

@@ -39,3 +39,10 @@ def test_seed_table_means_over_seeds_and_pools_the_100_arena_episodes(tmp_path: 
 def test_no_seed_table_without_repeated_configurations(tmp_path: Path) -> None:
     write_eval(tmp_path / "strong", 40, 0.8, 125.0)
     assert results_table.seed_table([tmp_path / "strong"]) == []
+
+
+def test_a_row_shows_a_rate_to_the_decimal_it_takes() -> None:
+    table2 = {"episodes": 40, "success_rate": 17 / 40, "average_steps": 257.625, "minimum_steps": 30}
+    assert results_table.row("r", table2, "1 min") == ("r", "42.5%", "257.62", "30", "1 min")
+    assert results_table.row("r", {**table2, "success_rate": 0.6}, "")[1] == "60%"
+    assert results_table.row("r", {**table2, "minimum_steps": None}, "")[3] == "-"  # no success
