@@ -21,12 +21,12 @@ from rclpy.signals import SignalHandlerOptions
 
 from sar_agent.bag import RecordPolicy
 from sar_agent.dqn import PRESETS, make_config
-from sar_agent.interrupts import InterruptOnce
 from sar_agent.recording import EpisodeRecorder
 from sar_agent.ros_env import RosEnv, RosEnvConfig, publish
 from sar_agent.task import TaskConfig
 from sar_agent.trainer import EpisodeRecord, Runner, RunConfig, StepRecord, per_part, summarize
 from sar_msgs_py import names, qos
+from sar_msgs_py.interrupts import InterruptOnce
 from sar_msgs_py.conversions import seconds_to_time
 
 
@@ -193,7 +193,7 @@ def spin_quietly(executor: SingleThreadedExecutor) -> None:
 
 def main(args: list[str] | None = None) -> int:
     # Our handlers, not rclpy's: Ctrl-C or SIGTERM interrupts the main thread once and leaves the
-    # context valid for the tables, the last status and the bag's close (sar_agent.interrupts).
+    # context valid for the tables, the last status and the bag's close (sar_msgs_py.interrupts).
     with InterruptOnce(name=names.AGENT_NODE_NAME) as interrupts:
         try:
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -215,8 +215,10 @@ def _run(interrupts: InterruptOnce) -> int:
         log = node.get_logger().info
         log(f"run: {node.run_config}")
         log("learner config:\n" + dqn.describe())
+        # interrupts.requested too: a KeyboardInterrupt raised inside a __del__ is swallowed by
+        # Python, and then the run still ends after its episode instead of running to the end.
         runner = Runner(node.env, node.run_config, dqn, hooks=node, log=log,
-                        should_stop=lambda: not rclpy.ok())
+                        should_stop=lambda: not rclpy.ok() or interrupts.requested)
         interrupted = False
         try:
             runner.execute()

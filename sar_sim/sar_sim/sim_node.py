@@ -9,6 +9,7 @@ import math
 import time
 from collections import Counter
 from dataclasses import dataclass, replace
+from typing import Callable
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -19,6 +20,7 @@ from rclpy.callback_groups import CallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Float64MultiArray
@@ -31,6 +33,7 @@ from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import MessageError, array_to_image, twist_to_wheel_speeds, \
     wheel_array_to_speeds
 from sar_msgs_py.epuck import WheelSpeeds
+from sar_msgs_py.interrupts import InterruptOnce
 from sar_msgs_py.waiting import SubscriptionWaiter, WaiterOnlyGroup
 from sar_sim import ros_conversions as convert
 from sar_sim.arena import generate_arena
@@ -46,6 +49,8 @@ DYNAMIC_PARAMETERS = {"seed", "arena_index"}
 # gets a turn for what the waiter does not watch (the status timer); service requests wake it at once.
 COMMAND_WAIT_SEC = 0.05
 EXECUTOR_TURN_PERIOD_SEC = 0.1
+# Longest a realtime turn waits when nothing is due, i.e. how late a stop signal can be seen.
+STOP_CHECK_SEC = 0.05
 
 
 @dataclass(frozen=True)
@@ -272,7 +277,7 @@ class SimNode(Node):
         super().destroy_node()
 
 
-def spin_lockstep(node: SimNode) -> None:
+def spin_lockstep(node: SimNode, running: Callable[[], bool]) -> None:
     """Commands straight from a wait set (the step's critical path); the rest through an executor turn."""
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
@@ -280,7 +285,7 @@ def spin_lockstep(node: SimNode) -> None:
     next_executor_turn = 0.0
     poll_sec = 0.0
     try:
-        while node.context.ok():
+        while running():
             handled = waiter.spin_once(COMMAND_WAIT_SEC, poll_sec)
             # Poll only while commands flow: after a wait that timed out, block.
             poll_sec = node.node_config.command_poll_period if handled else 0.0
@@ -292,26 +297,35 @@ def spin_lockstep(node: SimNode) -> None:
         executor.shutdown()
 
 
-def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = None
+def spin_realtime(node: SimNode, running: Callable[[], bool]) -> None:
+    """The timers drive the world; a turn ends after each callback, or after STOP_CHECK_SEC idle."""
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
     try:
-        node = SimNode()
-        if node.node_config.mode == LOCKSTEP:
-            spin_lockstep(node)
-        else:
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # Ctrl-C shuts the context down under a running callback (a realtime tick publishing gets
-        # "publisher's context is invalid"): that is a normal exit, not a crash.
-        if node is None or rclpy.ok():
-            raise
+        while running():
+            executor.spin_once(timeout_sec=STOP_CHECK_SEC)
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        executor.shutdown()
+
+
+def main(args: list[str] | None = None) -> None:
+    # Our handlers, not rclpy's (sar_msgs_py.interrupts): Ctrl-C or SIGTERM only asks the loop to
+    # stop, which it does between two callbacks, never inside rclpy's executor; the context stays
+    # valid until the world is closed and the node destroyed below. A second signal is ignored.
+    with InterruptOnce(name=names.SIM_NODE_NAME, interrupt=False) as interrupts:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        node = None
+        try:
+            node = SimNode()  # a signal while it builds: the loop below ends before its first turn
+            spin = spin_lockstep if node.node_config.mode == LOCKSTEP else spin_realtime
+            spin(node, lambda: node.context.ok() and not interrupts.requested)
+        except ExternalShutdownException:
+            pass
+        finally:
+            interrupts.disarm()
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""agent_node's stop signals: one KeyboardInterrupt in the main thread, later signals ignored."""
+"""The nodes' stop signals: one KeyboardInterrupt in the main thread (or one stop request), later signals ignored."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import signal
 
 import pytest
 
-from sar_agent.interrupts import InterruptOnce
+from sar_msgs_py.interrupts import InterruptOnce
 
 
 @pytest.mark.parametrize("number", [signal.SIGINT, signal.SIGTERM])
@@ -46,3 +46,15 @@ def test_the_previous_handlers_come_back_even_where_sigint_was_ignored() -> None
     finally:
         signal.signal(signal.SIGINT, previous_int)
         signal.signal(signal.SIGTERM, previous_term)
+
+
+def test_without_interrupt_the_first_signal_only_requests_a_stop(capfd: pytest.CaptureFixture[str]) -> None:
+    """The simulator's mode: nothing is raised inside rclpy's executor; its loop polls ``requested``."""
+    with InterruptOnce(name="probe", interrupt=False) as interrupts:
+        assert not interrupts.requested
+        signal.raise_signal(signal.SIGTERM)  # no KeyboardInterrupt
+        assert interrupts.requested and not interrupts.armed
+        signal.raise_signal(signal.SIGINT)
+    assert interrupts.received == [signal.SIGTERM, signal.SIGINT]
+    err = capfd.readouterr().err
+    assert "[probe] SIGINT ignored: already stopping" in err and "SIGTERM ignored" not in err
