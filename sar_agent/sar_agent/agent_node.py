@@ -26,8 +26,8 @@ from sar_agent.ros_env import RosEnv, RosEnvConfig, publish
 from sar_agent.task import TaskConfig
 from sar_agent.trainer import EpisodeRecord, Runner, RunConfig, StepRecord, per_part, summarize
 from sar_msgs_py import names, qos
-from sar_msgs_py.interrupts import InterruptOnce
 from sar_msgs_py.conversions import seconds_to_time
+from sar_msgs_py.interrupts import InterruptOnce
 
 
 def _int(low: int, high: int) -> dict[str, Any]:

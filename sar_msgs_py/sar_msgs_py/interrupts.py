@@ -14,9 +14,9 @@ Two ways to stop:
   which interrupts the step in progress in the agent's own loop.
 - ``interrupt=False`` (the simulator): the first signal only sets ``requested``, and the main loop
   ends at its next check. Why: the simulator's main thread runs rclpy's executor, and an exception
-  raised at an arbitrary bytecode in there can leave it half-updated (measured: a Task built
-  without its fields, "Exception ignored in Future.__del__"; and one process in 30 that stopped
-  ticking and never exited). A Python handler runs only between bytecodes, so the loop must not
+  raised at an arbitrary bytecode in there can leave it half-updated (measured over 63 realtime
+  stops: a Task built without its fields, "Exception ignored in Future.__del__"; and one process
+  that stopped ticking and never exited). A Python handler runs only between bytecodes, so the loop must not
   block in rcl for long: the simulator waits at most 50 ms at a time, the agent 0.1 s.
 
 A later signal while the process cleans up is counted and ignored, so a second Ctrl-C cannot cut
