@@ -8,11 +8,11 @@ contacts decided it, not the policy.
     .venv/bin/python launch_scripts/eval_noise.py runs/paper                  # 40 arenas, 8 replicas
     .venv/bin/python launch_scripts/eval_noise.py runs/strong --replicas 4 --episodes 100
 
-Prints each replica's success, per arena how many replicas reached the victim, the mean over
-replicas, and the standard error of one greedy rate that the perturbations alone cause (against
-the binomial one); with the run's evaluation through ROS (eval_<N>.csv) it also says in how many
-arenas that evaluation and the exact replica disagree, and how many of those the replicas
-disagree on too. About 1.5 min per replica of 40 arenas on one core.
+Prints each replica's success and average steps, per arena how many replicas reached the victim,
+the mean over replicas, and the standard error of one greedy rate that the perturbations alone
+cause (against the binomial one); with the run's evaluation through ROS (eval_<N>.csv) it also
+says in how many arenas that evaluation and the exact replica disagree, and how many of those the
+replicas disagree on too. About 1.5 min per replica of 40 arenas on one core.
 """
 
 from __future__ import annotations
@@ -32,20 +32,24 @@ from sar_agent.trainer import CHECKPOINT_NAME, EVAL, EVAL_SEED_OFFSET, RunConfig
 SEED_STRIDE = 1_000_003
 
 
-def replicate(run: Path, episodes: int, replicas: int, wheel_noise: float, eval_seed: int) -> OutcomeSpread:
+def replicate(run: Path, episodes: int, replicas: int, wheel_noise: float,
+              eval_seed: int) -> tuple[OutcomeSpread, list[float]]:
+    """The replicas' successes, and each replica's average steps (Table 2's, failures at the limit)."""
     learner = learner_from_checkpoint(run / CHECKPOINT_NAME, make_config("paper"))
-    rows = []
+    rows, average_steps = [], []
     for replica in range(replicas):
         env = DirectEnv(wheel_noise=0.0 if replica == 0 else wheel_noise)
         try:
-            row = [replay_episode(env, learner, eval_seed, index, seed=replica * SEED_STRIDE + index).success
-                   for index in range(episodes)]
+            replays = [replay_episode(env, learner, eval_seed, index, seed=replica * SEED_STRIDE + index)
+                       for index in range(episodes)]
         finally:
             env.close()
+        row = [r.success for r in replays]
         rows.append(row)
+        average_steps.append(sum(r.steps for r in replays) / episodes)
         print(f"replica {replica}{' (exact)' if replica == 0 else ''}: {sum(row)}/{episodes} = "
-              f"{sum(row) / episodes:.1%}", flush=True)
-    return OutcomeSpread.of(rows)
+              f"{sum(row) / episodes:.1%}, average steps {average_steps[-1]:.2f}", flush=True)
+    return OutcomeSpread.of(rows), average_steps
 
 
 def ros_log(episodes: int) -> str:
@@ -53,8 +57,8 @@ def ros_log(episodes: int) -> str:
     return f"{RunConfig(mode=EVAL, eval_episodes=episodes).run_stem}.csv"
 
 
-def ros_outcomes(run: Path, episodes: int, eval_seed: int) -> list[bool] | None:
-    """The run's greedy evaluation through ROS on the same arenas, if it has one."""
+def ros_outcomes(run: Path, episodes: int, eval_seed: int) -> tuple[list[bool], float] | None:
+    """The run's greedy evaluation through ROS on the same arenas, if it has one: successes, average steps."""
     path = run / ros_log(episodes)
     if not path.exists():
         return None
@@ -63,7 +67,7 @@ def ros_outcomes(run: Path, episodes: int, eval_seed: int) -> list[bool] | None:
     # The arenas that log drove, from the log itself (it may come from another -p eval_seed).
     if [(int(r["arena_seed"]), int(r["arena_index"])) for r in rows] != [(eval_seed, i) for i in range(episodes)]:
         return None
-    return [r["success"] == "True" for r in rows]
+    return [r["success"] == "True" for r in rows], sum(int(r["steps"]) for r in rows) / episodes
 
 
 def main(argv: list[str]) -> int:
@@ -78,7 +82,7 @@ def main(argv: list[str]) -> int:
         parser.error("need --episodes >= 1 and --replicas >= 2")
     print(f"{args.run}: {args.episodes} arenas of seed {args.eval_seed}, {args.replicas} greedy replicas "
           f"(0 exact, the others with wheel noise {args.wheel_noise:g})", flush=True)
-    spread = replicate(args.run, args.episodes, args.replicas, args.wheel_noise, args.eval_seed)
+    spread, average_steps = replicate(args.run, args.episodes, args.replicas, args.wheel_noise, args.eval_seed)
     print(f"per arena, replicas that reached the victim (of {args.replicas}): "
           + " ".join(map(str, spread.arena_counts)))
     print(f"mean over replicas {spread.mean_rate:.1%}; arenas the replicas disagree on: "
@@ -86,14 +90,17 @@ def main(argv: list[str]) -> int:
     print(f"standard error of one {args.episodes}-arena greedy rate from the perturbations alone: "
           f"{100 * spread.perturbation_se:.1f} points (binomial at {spread.mean_rate:.1%}: "
           f"{100 * spread.binomial_se:.1f})")
-    ros = ros_outcomes(args.run, args.episodes, args.eval_seed)
-    if ros is not None:
+    print(f"average steps: mean over replicas {sum(average_steps) / len(average_steps):.2f}, per replica "
+          f"{min(average_steps):.2f}-{max(average_steps):.2f}")
+    found = ros_outcomes(args.run, args.episodes, args.eval_seed)
+    if found is not None:
+        ros, ros_steps = found
         exact = spread.successes[0]
         differ = [i for i in range(args.episodes) if ros[i] != exact[i]]
         undecided = len(set(differ) & set(spread.undecided_indices))
         print(f"through ROS ({ros_log(args.episodes)}): {sum(ros)}/{args.episodes} = {sum(ros) / args.episodes:.1%}; "
-              f"it differs from the exact replica in {len(differ)} arenas, {undecided} of them disagreed on "
-              f"by the replicas too")
+              f"average steps {ros_steps:.2f}; it differs from the exact replica in {len(differ)} arenas, "
+              f"{undecided} of them disagreed on by the replicas too")
     return 0
 
 

@@ -246,11 +246,15 @@ def test_eval_noise_script_replicates_one_evaluation(trained: dict[str, Any], ca
     script = load_script("eval_noise")
     assert script.main([str(trained["out"]), "--episodes", "1", "--replicas", "2", "--wheel-noise", "0.01"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    exact, perturbed = (int(re.fullmatch(rf"replica {r}( \(exact\))?: (\d)/1 = .*%", lines[1 + r]).group(2))
-                        for r in (0, 1))
+    replicas = [re.fullmatch(rf"replica {r}( \(exact\))?: (\d)/1 = .*%, average steps (\d+)\.00", lines[1 + r])
+                for r in (0, 1)]
+    exact, perturbed = (int(m.group(2)) for m in replicas)
+    steps = [int(m.group(3)) for m in replicas]
     assert lines[3] == f"per arena, replicas that reached the victim (of 2): {exact + perturbed}"
     assert lines[4].endswith(f"arenas the replicas disagree on: {int(exact != perturbed)} of 1")
     assert lines[5].startswith("standard error of one 1-arena greedy rate from the perturbations alone: ")
+    assert lines[6] == (f"average steps: mean over replicas {sum(steps) / 2:.2f}, per replica "
+                        f"{min(steps):.2f}-{max(steps):.2f}")
     with pytest.raises(SystemExit):
         script.main([str(trained["out"]), "--replicas", "1"])  # nothing to compare with
 
