@@ -67,8 +67,9 @@ def main(argv: list[str] | None = None) -> int:
     sim_parameters = parse_parameters(args.sim_param)
     agent_parameters = {"mode": args.mode, "output_dir": args.output_dir, "use_sim_time": "true",
                         **parse_parameters(args.param)}
-    # The two nodes must agree on how the world is stepped and on the camera size.
-    for shared in ("control_period", "image_width", "image_height"):
+    # The two nodes must agree on how the world is stepped. (Not on the image size: the agent
+    # resizes any camera to its network's input.)
+    for shared in ("control_period",):
         if shared in sim_parameters and shared not in agent_parameters:
             agent_parameters[shared] = sim_parameters[shared]
     if "mode" in sim_parameters:

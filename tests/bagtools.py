@@ -60,6 +60,7 @@ class EpisodeSpec:
     arena_seed: int
     ret: float = 0.0
     loss: float = 0.0
+    shift: str = ""  # the evaluation shift the episode ran under
 
 
 @dataclass
@@ -195,7 +196,7 @@ def episode_record(spec: EpisodeSpec, ns: int) -> DiagnosticArray:
               "steps": str(spec.steps), "success": "1" if spec.success else "0",
               "return": repr(spec.ret), "epsilon": repr(spec.epsilon), "loss": repr(spec.loss),
               "arena_seed": str(spec.arena_seed), "arena_index": str(spec.arena_seed % 5),
-              "steps_per_second": "123.4", "wall_time": "12.5"}
+              "steps_per_second": "123.4", "wall_time": "12.5", "shift": spec.shift}
     assert tuple(values) == names.EPISODE_KEYS
     return _record(names.EPISODE_STATUS_NAME, values, ns)
 

@@ -2,6 +2,10 @@
 sar_agent:
   ros__parameters:
     use_sim_time: true
+    # robot_profile sets the defaults of control_mode, reset_mode, image_topic, image_transport,
+    # camera_info_topic, odom_topic, victim_topic, command_topic, command_type, wheel_radius and
+    # wheel_separation: they are left out here, so that the profile's apply (any -p still wins).
+    robot_profile: sar_sim
     mode: train
     preset: paper
     episodes: 400
@@ -13,16 +17,17 @@ sar_agent:
     seed: 0
     eval_seed: -1
     eval_epsilon: 0.0
+    shift: ""
     reach_distance: 0.15
     learning_starts: -1
     gamma: -1.0
     learning_rate: -1.0
     train_frequency: 0
     validation_episodes: -1
-    control_mode: lockstep
     control_period: 0.5
-    command_topic: cmd_vel
-    reset_mode: service
+    sync: ""
+    pose_max_age: 0.5
+    trained_horizontal_fov: 0.84
     observation_timeout: 5.0
     observation_poll_period: 0.01
     image_width: 52

@@ -2,7 +2,7 @@
      The same graph without `launch`: launch_scripts/sar_launch.py. -->
 <launch>
   <arg name="mode" default="train" description="train | eval | random"/>
-  <arg name="preset" default="paper" description="paper | strong | strong_validated (strong plus model selection, best.pt) | strong_augmented (strong on randomly shifted minibatches) | strong_slack (strong with a learner-side cost per step) | strong_nstep5 (strong on 5-step returns) | strong_nostall (strong without its learner-side cost for steps that left the robot stuck) (earlier variants: paper_gamma099 | strong_gamma099 | strong_single | strong_stacked | strong_4frames)"/>
+  <arg name="preset" default="paper" description="paper | strong | strong_dr (strong trained with domain randomization) | strong_validated (strong plus model selection, best.pt) | strong_augmented (strong on randomly shifted minibatches) | strong_slack (strong with a learner-side cost per step) | strong_nstep5 (strong on 5-step returns) | strong_nostall (strong without its learner-side cost for steps that left the robot stuck) (earlier variants: paper_gamma099 | strong_gamma099 | strong_single | strong_stacked | strong_4frames)"/>
   <arg name="episodes" default="400"/>
   <arg name="eval_episodes" default="40"/>
   <arg name="output_dir" default="runs/default"/>

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import sys
 import threading
+from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -21,13 +23,18 @@ from rclpy.signals import SignalHandlerOptions
 
 from sar_agent.bag import RecordPolicy
 from sar_agent.dqn import PRESETS, make_config
+from sar_agent.profiles import PROFILE_KEYS, ROBOT_PROFILES, SIM_TIME_PROFILES, profile
 from sar_agent.recording import EpisodeRecorder
-from sar_agent.ros_env import RosEnv, RosEnvConfig, publish
+from sar_agent.ros_env import COMMAND_TYPES, RosEnv, RosEnvConfig, publish, recorded_topics
 from sar_agent.task import TaskConfig
 from sar_agent.trainer import EpisodeRecord, Runner, RunConfig, StepRecord, per_part, summarize
 from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import seconds_to_time
 from sar_msgs_py.interrupts import InterruptOnce
+from sar_sim.randomization import SHIFTS
+
+ALL_SHIFTS = "all"  # -p shift:=all: the nominal evaluation, then one per shift of the suite
+STATUS_PERIOD_SEC = 1.0
 
 
 def _int(low: int, high: int) -> dict[str, Any]:
@@ -62,21 +69,37 @@ def _status(name: str, keys: tuple[str, ...], values: dict[str, Any], stamp_ns: 
 class AgentNode(Node):
     def __init__(self) -> None:
         super().__init__(names.AGENT_NODE_NAME)
-        self.run_config, self.env_config, self.overrides = self._declare_parameters()
+        self.runs, self.env_config, self.overrides = self._declare_parameters()
         self._step_pub = self.create_publisher(DiagnosticArray, names.TOPIC_AGENT_STEP, qos.AGENT_STATE_QOS)
         self._episode_pub = self.create_publisher(DiagnosticArray, names.TOPIC_AGENT_EPISODE,
                                                   qos.AGENT_STATE_QOS)
-        self.recorder = EpisodeRecorder(self.bag_folder, self.record_policy, self.resolve_topic_name)
+        self._status_pub = self.create_publisher(DiagnosticArray, names.TOPIC_AGENT_STATUS, qos.AGENT_STATE_QOS)
+        self.recorder = EpisodeRecorder(self.bag_folder, self.record_policy, recorded_topics(self.env_config),
+                                        self.resolve_topic_name)
         self.env = RosEnv(self, self.env_config, TaskConfig(reach_distance=self.reach_distance),
                           tap=self.recorder.record)
+        self.episodes_done: Counter[str] = Counter()
+        self.create_timer(STATUS_PERIOD_SEC, self.publish_status)
+        if self.robot_profile in SIM_TIME_PROFILES - {"sar_sim"} and not self.get_parameter("use_sim_time").value:
+            self.get_logger().warn(f"robot_profile {self.robot_profile} runs on the simulator's /clock: start the "
+                                   "agent with -p use_sim_time:=true, or its command stamps are wall time")
+
+    @property
+    def run_config(self) -> RunConfig:
+        """The first (with shift:=all, the nominal) run of this invocation."""
+        return self.runs[0]
 
     def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
         """A read-only parameter; ``descriptor`` adds ranges or dynamic typing."""
         return self.declare_parameter(name, default, ParameterDescriptor(description=description,
                                                                          read_only=True, **descriptor)).value
 
-    def _declare_parameters(self) -> tuple[RunConfig, RosEnvConfig, dict[str, Any]]:
+    def _declare_parameters(self) -> tuple[list[RunConfig], RosEnvConfig, dict[str, Any]]:
         d = RunConfig()
+        self.robot_profile = str(self._declare("robot_profile", "sar_sim", "whose topics and conventions: "
+                                               + " | ".join(ROBOT_PROFILES) + " (sets the defaults of "
+                                               + ", ".join(PROFILE_KEYS) + ")"))
+        robot = profile(self.robot_profile)
         mode = self._declare("mode", d.mode, "train | eval | random")
         preset = self._declare("preset", "paper", f"learner preset: {' | '.join(PRESETS)}")
         episodes = self._declare("episodes", d.episodes, "training episodes", **_int(0, 100_000))
@@ -92,6 +115,8 @@ class AgentNode(Node):
                                   **_int(-1, 2**31 - 1))
         eval_epsilon = self._declare("eval_epsilon", d.eval_epsilon, "exploration in evaluation",
                                      **_float(0.0, 1.0))
+        shift = str(self._declare("shift", "", "eval: the simulator's shift (" + " | ".join(SHIFTS) + "), or "
+                                  f"'{ALL_SHIFTS}': nominal then every shift; '' = nominal"))
         self.reach_distance = float(self._declare("reach_distance", TaskConfig().reach_distance,
                                                   "m, success radius", **_float(0.05, 1.0)))
         learner_overrides = {name: value for name, unset, description, value_range in LEARNER_OVERRIDES
@@ -105,34 +130,60 @@ class AgentNode(Node):
         bag_dir = self._declare("bag_dir", "", "bag folder; '' = bags/<run name>/<train|eval_N|random_N>")
         self.record_policy = RecordPolicy(mode=str(record), frames_every=int(frames_every))
         e = RosEnvConfig()
-        control_mode = self._declare("control_mode", e.mode, "lockstep | realtime (must match sim_node)")
+        control_mode = self._declare("control_mode", robot["control_mode"],
+                                     "lockstep | realtime (must match sim_node's mode)")
         control_period = self._declare("control_period", e.control_period, "s per action in realtime mode",
                                        **_float(0.01, 10.0))
-        command_topic = self._declare("command_topic", e.command_topic, "cmd_vel | wheel_velocities")
-        reset_mode = self._declare("reset_mode", e.reset_mode, "service (sim_node builds each arena) | manual "
-                                   "(a real robot: reset waits for a call of ~/episode_ready)")
+        reset_mode = self._declare("reset_mode", robot["reset_mode"], "service (sim_node builds each arena) | "
+                                   "manual (a real robot: reset waits for a call of ~/episode_ready)")
+        topics = {key: str(self._declare(key, robot[key], description)) for key, description in (
+            ("image_topic", "camera frames (sensor_msgs/Image, any size, rgb8 bgr8 rgba8 bgra8 mono8 yuv422)"),
+            ("image_transport", "raw | compressed (sensor_msgs/CompressedImage on image_topic/compressed)"),
+            ("camera_info_topic", "read once: a camera unlike the trained one is reported"),
+            ("odom_topic", "robot pose (nav_msgs/Odometry): ground truth or motion capture"),
+            ("victim_topic", "victim pose (geometry_msgs/PoseStamped)"),
+            ("command_topic", "where commands go"),
+            ("command_type", " | ".join(COMMAND_TYPES) + " (wheels: Float64MultiArray [left, right] rad/s); "
+             "'' = wheels on a wheel_velocities topic, else twist"))}
+        wheel_radius = self._declare("wheel_radius", robot["wheel_radius"], "m, the driver's, for twist commands",
+                                     **_float(0.001, 1.0))
+        wheel_separation = self._declare("wheel_separation", robot["wheel_separation"],
+                                         "m, the driver's, for twist commands", **_float(0.001, 1.0))
+        sync = self._declare("sync", e.sync, "exact (one stamp for image and poses) | latest (each image with the "
+                             "newest poses); '' = exact in lockstep, latest in realtime")
+        pose_max_age = self._declare("pose_max_age", e.pose_max_age, "s, latest sync: oldest robot pose taken",
+                                     **_float(0.001, 60.0))
+        fov = self._declare("trained_horizontal_fov", e.trained_horizontal_fov,
+                            "rad, the policy's camera: a robot camera unlike it is reported", **_float(0.1, 3.0))
         timeout = self._declare("observation_timeout", e.observation_timeout, "s before a step is given up",
                                 **_float(0.01, 600.0))
         poll = self._declare("observation_poll_period", e.observation_poll_period,
                              "s a step polls for its observation before it blocks (0 = block)", **_float(0.0, 1.0))
-        width = self._declare("image_width", e.image_width, "px, must match the camera", **_int(8, 1280))
-        height = self._declare("image_height", e.image_height, "px, must match the camera", **_int(6, 960))
+        width = self._declare("image_width", e.image_width, "px, the network's input (frames are cropped to its "
+                              "aspect and area-resized)", **_int(17, 1280))
+        height = self._declare("image_height", e.image_height, "px, the network's input", **_int(17, 960))
         run = RunConfig(mode=str(mode), episodes=int(episodes), episodes_per_part=int(per_part_),
                         eval_episodes=int(eval_episodes), max_steps=int(max_steps), seed=int(seed),
                         eval_seed=int(eval_seed), eval_epsilon=float(eval_epsilon), output_dir=Path(output_dir),
-                        checkpoint=Path(checkpoint) if checkpoint else None)
+                        checkpoint=Path(checkpoint) if checkpoint else None,
+                        shift="" if shift == ALL_SHIFTS else shift)
+        runs = [run, *(replace(run, shift=name) for name in SHIFTS)] if shift == ALL_SHIFTS else [run]
         env = RosEnvConfig(image_width=int(width), image_height=int(height), mode=str(control_mode),
-                           control_period=float(control_period), command_topic=str(command_topic),
-                           observation_timeout=float(timeout), observation_poll_period=float(poll),
-                           reset_mode=str(reset_mode))
+                           control_period=float(control_period), observation_timeout=float(timeout),
+                           observation_poll_period=float(poll), reset_mode=str(reset_mode),
+                           wheel_radius=float(wheel_radius), wheel_separation=float(wheel_separation),
+                           sync=str(sync), pose_max_age=float(pose_max_age), trained_horizontal_fov=float(fov),
+                           **topics)
         overrides: dict[str, Any] = {"preset": str(preset), "seed": int(seed),
                                      "image_shape": (int(height), int(width), 3),
                                      "episodes_per_part": int(per_part_),
                                      # The paper decays epsilon over the first half of each part.
                                      "epsilon_decay_episodes": int(per_part_) // 2,
                                      **learner_overrides}
-        self.bag_folder = Path(bag_dir) if bag_dir else Path("bags") / run.output_dir.name / run.run_stem
-        return run, env, overrides
+        # One bag for the whole invocation; with shift:=all its episodes say which shift they ran.
+        stem = run.run_stem + ("_shifts" if shift == ALL_SHIFTS else "")
+        self.bag_folder = Path(bag_dir) if bag_dir else Path("bags") / run.output_dir.name / stem
+        return runs, env, overrides
 
     # --- hooks: live state for plots and recorders -------------------------------------------
     def on_episode_start(self, mode: str, episode: int) -> None:
@@ -152,12 +203,32 @@ class AgentNode(Node):
                   "success": int(record.success), "return": f"{record.episode_return:.6f}",
                   "epsilon": f"{record.epsilon:.4f}", "loss": f"{record.loss:.6f}",
                   "arena_seed": record.arena_seed, "arena_index": record.arena_index,
-                  "steps_per_second": f"{record.steps_per_second:.2f}", "wall_time": f"{record.wall_time:.3f}"}
+                  "steps_per_second": f"{record.steps_per_second:.2f}", "wall_time": f"{record.wall_time:.3f}",
+                  "shift": record.shift}
         stamp_ns = self.env.stamp_ns  # the episode's last observation
         msg = _status(names.EPISODE_STATUS_NAME, names.EPISODE_KEYS, values, stamp_ns)
         publish(self._episode_pub, msg, self.context)  # the context may be shut down from outside
         self.recorder.record(names.TOPIC_AGENT_EPISODE, msg, stamp_ns)
         self.recorder.end_episode()
+        self.episodes_done[record.mode] += 1
+
+    def publish_status(self) -> None:
+        """agent/status: what the env counted (frames, rejected messages, timeouts, commands), the
+        camera check, and episodes done; a robot's problems show here while it runs."""
+        values = {**{f"episodes_{mode}": n for mode, n in self.episodes_done.items()}, **self.env.counters,
+                  "robot_profile": self.robot_profile}
+        camera = self.env.camera
+        if camera is not None:
+            values.update(camera=f"{camera.width}x{camera.height}", camera_fov=f"{camera.cropped_fov:.3f}")
+        status = DiagnosticStatus(level=DiagnosticStatus.WARN if camera and camera.warnings() else DiagnosticStatus.OK,
+                                  name=names.STATUS_NAME, message=self.run_config.mode)
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(values.items())]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = seconds_to_time(self.env.stamp_ns / 1e9)
+        try:
+            self._status_pub.publish(msg)
+        except Exception:  # noqa: BLE001 - a context shut down under the timer: the status is not worth an error
+            pass
 
 
 def report(runner: Runner, log: Any) -> None:
@@ -174,7 +245,8 @@ def report(runner: Runner, log: Any) -> None:
                     f"{entry['average_steps']:.2f}")
             log(f"best.pt holds the weights of part {runner.best_validation['part']}")
     summary = summarize(records)
-    log(f"Table 2 ({runner.run.mode}): episodes {summary['episodes']} | average steps "
+    label = runner.run.mode + (f", shift {runner.run.shift}" if runner.run.shift else "")
+    log(f"Table 2 ({label}): episodes {summary['episodes']} | average steps "
         f"{summary['average_steps']:.2f} | success rate {100 * summary['success_rate']:.1f}% | "
         f"minimum steps {summary['minimum_steps']}")
 
@@ -213,22 +285,27 @@ def _run(interrupts: InterruptOnce) -> int:
         spinner.start()
         dqn = make_config(**node.overrides)
         log = node.get_logger().info
-        log(f"run: {node.run_config}")
         log("learner config:\n" + dqn.describe())
         # interrupts.requested too: a KeyboardInterrupt raised inside a __del__ is swallowed by
         # Python, and then the run still ends after its episode instead of running to the end.
-        runner = Runner(node.env, node.run_config, dqn, hooks=node, log=log,
-                        should_stop=lambda: not rclpy.ok() or interrupts.requested)
+        stop_asked = lambda: not rclpy.ok() or interrupts.requested  # noqa: E731
+        runners: list[Runner] = []
         interrupted = False
         try:
-            runner.execute()
+            for run in node.runs:  # one, or with shift:=all the nominal evaluation and one per shift
+                log(f"run: {run}")
+                runners.append(Runner(node.env, run, dqn, hooks=node, log=log, should_stop=stop_asked))
+                runners[-1].execute()
+                if not runners[-1].complete:
+                    break
         except (KeyboardInterrupt, ExternalShutdownException):
             interrupted = True  # Ctrl-C mid-step: still the tables of the episodes done so far
         interrupts.disarm()  # nothing below may be cut short by a second Ctrl-C
-        stopped = interrupted or not runner.complete  # shut down from outside before the end
+        stopped = interrupted or len(runners) < len(node.runs) or not runners[-1].complete
         # A context shut down from outside (not by our signal handlers) can no longer publish to
         # /rosout, and rcl would print an error for every line: then the tables go to stderr alone.
-        report(runner, log if rclpy.ok() else _console_log)
+        for runner in runners:
+            report(runner, log if rclpy.ok() else _console_log)
         if stopped:
             code = 130
     except (KeyboardInterrupt, ExternalShutdownException):

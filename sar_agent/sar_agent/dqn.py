@@ -33,6 +33,7 @@ from torch import nn
 
 from sar_agent.checkpoint import generator_state, set_generator_state
 from sar_agent.replay import ReplayBatch, ReplayBuffer, ReplayJournal
+from sar_sim.randomization import RANDOMIZATIONS
 
 STATE_FORMAT_VERSION = 1
 
@@ -109,6 +110,11 @@ class DQNConfig:
     # (README), so the last weights are a noisy pick among similar candidates.
     validation_episodes: int = 0  # 0: no validation (the paper's protocol)
     validation_from_part: int = 1
+    # What the simulator randomizes in this learner's training episodes: a name of
+    # sar_sim.randomization.RANDOMIZATIONS, set on the simulator at each reset ('' = whatever the
+    # simulator is set up with: nothing by default). Not seen by the network; kept here so a
+    # checkpoint says what it was trained on and a resumed run keeps it.
+    randomization: str = ""
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -192,6 +198,8 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
     check(isinstance(cfg.augment_shift, int) and 0 <= cfg.augment_shift <= MIN_IMAGE_SIDE // 2,
           f"augment_shift must be an int in [0, {MIN_IMAGE_SIDE // 2}], got {cfg.augment_shift!r}")
     check(cfg.torch_threads >= 1, f"torch_threads must be >= 1, got {cfg.torch_threads}")
+    check(cfg.randomization == "" or cfg.randomization in RANDOMIZATIONS,
+          f"randomization must be '' or one of {', '.join(RANDOMIZATIONS)}, got {cfg.randomization!r}")
     check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an int >= 0, got {cfg.seed!r}")
     return problems
 
@@ -277,6 +285,9 @@ PRESETS["strong_nostall"] = dict(PRESETS["strong"])
 # progress, while a brief bump costs little. Measured as `strong_stall` in the eighth session: 82.1 %
 # greedy on 40 held-out arenas over six seeds (143.1 steps) against 78.1 % without (README, Results).
 PRESETS["strong"]["stall_penalty"] = 2.0
+# `strong` trained on randomized cameras and drive (sar_sim.randomization.RANDOMIZATIONS["train"]): for a
+# camera that is not TinyRenderer's, evaluated on the shift suite (README).
+PRESETS["strong_dr"] = {**PRESETS["strong"], "randomization": "train"}
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:

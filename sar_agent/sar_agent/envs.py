@@ -17,13 +17,21 @@ from sar_agent.task import ACTIONS, EpisodeTracker, TaskConfig
 from sar_msgs_py.epuck import WheelSpeeds
 from sar_sim.arena import generate_arena
 from sar_sim.config import SimConfig
-from sar_sim.world import World
+from sar_sim.randomization import randomization_named
+from sar_sim.world import World, appearance_for
 
 Observation = np.ndarray  # HxWx3 uint8 camera image
 
 
 def observation_space(height: int, width: int) -> gym.spaces.Box:
     return gym.spaces.Box(low=0, high=255, shape=(height, width, 3), dtype=np.uint8)
+
+
+def appearance_options(options: dict[str, Any] | None) -> tuple[str, str]:
+    """``options={"randomization": name, "shift": name}``: how the episode's arena looks ('' = the
+    simulator's own randomization, no shift)."""
+    options = options or {}
+    return str(options.get("randomization", "")), str(options.get("shift", ""))
 
 
 def task_for_episode(task: TaskConfig, options: dict[str, Any] | None) -> TaskConfig:
@@ -86,7 +94,10 @@ class DirectEnv(gym.Env):
         super().reset(seed=seed)
         arena_seed, arena_index = self._arenas.choose(seed, options)
         layout = generate_arena(self.sim_config.arena, arena_seed, arena_index)
-        self._world.reset(layout)
+        randomization, shift = appearance_options(options)
+        self._world.reset(layout, appearance_for(self.sim_config, arena_seed, arena_index,
+                                                 randomization_named(randomization) if randomization else None,
+                                                 shift))
         self._tracker = EpisodeTracker(task_for_episode(self.task_config, options), self._robot_xy(),
                                        self._world.victim_xy())
         self._last_obs = self._world.render()

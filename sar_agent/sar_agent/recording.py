@@ -17,16 +17,10 @@ from rclpy.serialization import serialize_message
 from sar_agent.bag import BagWriter, QosSpec, RecordPolicy
 from sar_msgs_py import names, qos
 
-# Recorded topics and the QoS they are offered with in the sar graph.
-RECORDED_TOPICS: dict[str, QoSProfile] = {
-    names.TOPIC_IMAGE: qos.SENSOR_QOS,
-    names.TOPIC_ODOM: qos.SENSOR_QOS,
-    names.TOPIC_VICTIM_POSE: qos.SENSOR_QOS,
-    names.TOPIC_ARENA_MARKERS: qos.LATCHED_QOS,
-    names.TOPIC_CMD_VEL: qos.COMMAND_QOS,
-    names.TOPIC_WHEEL_VELOCITIES: qos.COMMAND_QOS,
-    names.TOPIC_AGENT_STEP: qos.AGENT_STATE_QOS,
-    names.TOPIC_AGENT_EPISODE: qos.AGENT_STATE_QOS,
+# The agent's own outputs, recorded beside what its env taps (ros_env.recorded_topics).
+AGENT_TOPICS: dict[str, tuple[str, str, QoSProfile]] = {
+    topic: (topic, names.TYPE_NAMES[topic], qos.AGENT_STATE_QOS)
+    for topic in (names.TOPIC_AGENT_STEP, names.TOPIC_AGENT_EPISODE)
 }
 
 
@@ -40,20 +34,26 @@ def qos_spec(profile: QoSProfile) -> QosSpec:
 
 
 class EpisodeRecorder:
-    def __init__(self, folder: Path, policy: RecordPolicy, resolve: Any = lambda name: name) -> None:
+    """``topics``: role (sar's topic name, what ``record`` is called with) -> (topic name, type name,
+    offered QoS), so a robot's own topics (``/camera/image_color``, TwistStamped) are recorded as
+    they are on its graph; ``resolve`` expands relative names (the node's namespace)."""
+
+    def __init__(self, folder: Path, policy: RecordPolicy, topics: dict[str, tuple[str, str, QoSProfile]],
+                 resolve: Any = lambda name: name) -> None:
         self.policy = policy
         self.folder = folder
         self._lock = threading.Lock()
         self._writer: BagWriter | None = None
         self._episode: int | None = None
         self._is_eval = False
-        self._names = {topic: resolve(topic) for topic in RECORDED_TOPICS}
+        topics = {**topics, **AGENT_TOPICS}
+        self._names = {role: resolve(name) for role, (name, _, _) in topics.items()}
         if policy.mode == "off":
             return
         self._writer = BagWriter()
         self._writer.open(folder, append=True)  # a resumed run continues its bag
-        for topic, profile in RECORDED_TOPICS.items():
-            self._writer.add_topic(self._names[topic], names.TYPE_NAMES[topic], qos_spec(profile))
+        for role, (_, type_name, profile) in topics.items():
+            self._writer.add_topic(self._names[role], type_name, qos_spec(profile))
 
     def begin_episode(self, mode: str, episode: int) -> None:
         with self._lock:

@@ -18,28 +18,39 @@ from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from sensor_msgs.msg import Image
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from sar_agent.envs import ArenaSequence, observation_space, task_for_episode
+from sar_agent.envs import ArenaSequence, appearance_options, observation_space, task_for_episode
 from sar_agent.task import ACTIONS, EpisodeTracker, TaskConfig
-from sar_msgs_py import names, qos
-from sar_msgs_py.conversions import MessageError, image_to_array, pose_to_xy_yaw, time_to_nanoseconds, \
-    wheel_speeds_to_twist
+from sar_msgs_py import epuck, names, qos
+from sar_msgs_py.conversions import MessageError, compressed_image_to_input, image_to_input, pose_to_xy_yaw, \
+    time_to_nanoseconds, twist_stamped, wheel_speeds_to_twist
 from sar_msgs_py.epuck import WheelSpeeds
+from sar_msgs_py.images import central_crop
 from sar_msgs_py.waiting import SubscriptionWaiter, WaiterOnlyGroup
 
 LOCKSTEP, REALTIME = "lockstep", "realtime"
 SERVICE_RESET_MODE, MANUAL_RESET_MODE = "service", "manual"
+# Command conventions: epuck_ros2 and sim_node take Twist; webots_ros2_epuck on Jazzy (its
+# diff_drive_controller) TwistStamped; a Webots-controller-style driver [left, right] rad/s.
+TWIST, TWIST_STAMPED, WHEELS = "twist", "twist_stamped", "wheels"
+COMMAND_TYPES = {TWIST: Twist, TWIST_STAMPED: TwistStamped, WHEELS: Float64MultiArray}
+RAW, COMPRESSED = "raw", "compressed"  # image_transport: image_topic, or image_topic + "/compressed"
+# How an observation is assembled. exact: the image, odom and victim pose of one stamp (lockstep,
+# where the simulator stamps all three with its step). latest: each image with the newest poses
+# (a real robot, whose camera, driver and motion capture stamp on their own clocks).
+EXACT, LATEST = "exact", "latest"
 STOPPED = WheelSpeeds(0.0, 0.0)
 # Called with every message the env receives or sends, for a recorder: (topic, message, stamp_ns).
 MessageTap = Callable[[str, Any, int], None]
@@ -59,11 +70,26 @@ def publish(publisher: Any, msg: Any, context: Any) -> None:
 
 @dataclass(frozen=True)
 class RosEnvConfig:
-    image_width: int = 52
+    image_width: int = 52  # the network's input; frames of any size are cropped to its aspect and resized
     image_height: int = 39
     mode: str = LOCKSTEP  # lockstep: one observation per command; realtime: hold for control_period
     control_period: float = 0.5  # s of sim time per action in realtime mode
-    command_topic: str = names.TOPIC_CMD_VEL  # or names.TOPIC_WHEEL_VELOCITIES
+    image_topic: str = names.TOPIC_IMAGE
+    image_transport: str = RAW  # raw: sensor_msgs/Image; compressed: CompressedImage on image_topic/compressed
+    camera_info_topic: str = names.TOPIC_CAMERA_INFO  # read once, to warn about a camera unlike the trained one
+    odom_topic: str = names.TOPIC_ODOM
+    victim_topic: str = names.TOPIC_VICTIM_POSE
+    command_topic: str = names.TOPIC_CMD_VEL
+    command_type: str = ""  # twist | twist_stamped | wheels; '' = wheels on a wheel_velocities topic, else twist
+    command_frame_id: str = names.FRAME_BASE  # header.frame_id of twist_stamped commands
+    # The driver's geometry, which turns a Twist back into wheel speeds: epuck_ros2's wheel_distance
+    # is 0.05685 m, the simulator's axle 0.052 m. With the driver's numbers, the robot's wheels turn
+    # at exactly the speeds of the action table.
+    wheel_radius: float = epuck.WHEEL_RADIUS
+    wheel_separation: float = epuck.AXLE_LENGTH
+    trained_horizontal_fov: float = epuck.CAMERA_HORIZONTAL_FOV  # rad, the camera the policy was trained with
+    sync: str = ""  # exact | latest; '' = exact in lockstep, latest in realtime
+    pose_max_age: float = 0.5  # s: latest sync takes no robot pose further than this from the image's stamp
     observation_timeout: float = 5.0  # s of wall time before a step is given up
     # s of wall time a wait polls (no blocking) before it blocks: a lockstep step is ~4 ms, and a
     # thread that blocks that long wakes on a cold vCPU (see sar_msgs_py.waiting); 0 = block.
@@ -76,17 +102,93 @@ class RosEnvConfig:
     reset_mode: str = SERVICE_RESET_MODE
 
     def __post_init__(self) -> None:
-        if self.mode not in (LOCKSTEP, REALTIME):
-            raise ValueError(f"mode must be '{LOCKSTEP}' or '{REALTIME}', got '{self.mode}'")
-        if self.command_topic not in (names.TOPIC_CMD_VEL, names.TOPIC_WHEEL_VELOCITIES):
-            raise ValueError(f"command_topic must be cmd_vel or wheel_velocities, got '{self.command_topic}'")
+        def one_of(name: str, value: str, allowed: tuple[str, ...]) -> None:
+            if value not in allowed:
+                raise ValueError(f"{name} must be one of {', '.join(repr(a) for a in allowed)}, got '{value}'")
+        one_of("mode", self.mode, (LOCKSTEP, REALTIME))
+        one_of("command_type", self.command_type, ("", *COMMAND_TYPES))
+        one_of("image_transport", self.image_transport, (RAW, COMPRESSED))
+        one_of("sync", self.sync, ("", EXACT, LATEST))
+        one_of("reset_mode", self.reset_mode, (SERVICE_RESET_MODE, MANUAL_RESET_MODE))
+        for name in ("image_topic", "camera_info_topic", "odom_topic", "victim_topic", "command_topic"):
+            if not getattr(self, name):
+                raise ValueError(f"{name} must not be empty")
         if self.observation_timeout <= 0 or self.service_timeout <= 0 or self.control_period <= 0:
             raise ValueError("timeouts and control_period must be positive")
-        if self.reset_mode not in (SERVICE_RESET_MODE, MANUAL_RESET_MODE):
-            raise ValueError(f"reset_mode must be '{SERVICE_RESET_MODE}' or '{MANUAL_RESET_MODE}', "
-                             f"got '{self.reset_mode}'")
         if not 0.0 <= self.observation_poll_period <= 1.0:
             raise ValueError(f"observation_poll_period must be in [0, 1] s, got {self.observation_poll_period}")
+        if not (self.wheel_radius > 0 and self.wheel_separation > 0 and self.pose_max_age > 0):
+            raise ValueError("wheel_radius, wheel_separation and pose_max_age must be positive")
+
+    @property
+    def resolved_command_type(self) -> str:
+        if self.command_type:
+            return self.command_type
+        return WHEELS if self.command_topic.rstrip("/").endswith(names.TOPIC_WHEEL_VELOCITIES) else TWIST
+
+    @property
+    def resolved_sync(self) -> str:
+        return self.sync or (EXACT if self.mode == LOCKSTEP else LATEST)
+
+    @property
+    def subscribed_image_topic(self) -> str:
+        return self.image_topic if self.image_transport == RAW else f"{self.image_topic}/compressed"
+
+
+def recorded_topics(config: RosEnvConfig) -> dict[str, tuple[str, str, QoSProfile]]:
+    """What a recorder gets from ``RosEnv``'s tap: role -> (topic as subscribed or published, type
+    name as rosbag2 writes it, offered QoS). The roles are sar's own topic names."""
+    image_type = "sensor_msgs/msg/Image" if config.image_transport == RAW else "sensor_msgs/msg/CompressedImage"
+    command_type = {TWIST: "geometry_msgs/msg/Twist", TWIST_STAMPED: "geometry_msgs/msg/TwistStamped",
+                    WHEELS: "std_msgs/msg/Float64MultiArray"}[config.resolved_command_type]
+    return {
+        names.TOPIC_IMAGE: (config.subscribed_image_topic, image_type, qos.SENSOR_QOS),
+        names.TOPIC_ODOM: (config.odom_topic, names.TYPE_NAMES[names.TOPIC_ODOM], qos.SENSOR_QOS),
+        names.TOPIC_VICTIM_POSE: (config.victim_topic, names.TYPE_NAMES[names.TOPIC_VICTIM_POSE], qos.SENSOR_QOS),
+        names.TOPIC_ARENA_MARKERS: (names.TOPIC_ARENA_MARKERS, names.TYPE_NAMES[names.TOPIC_ARENA_MARKERS],
+                                    qos.LATCHED_QOS),
+        names.TOPIC_CMD_VEL: (config.command_topic, command_type, qos.COMMAND_QOS),
+    }
+
+
+@dataclass(frozen=True)
+class CameraCheck:
+    """The robot's camera (from camera_info) against the one the policy was trained with."""
+
+    width: int
+    height: int
+    horizontal_fov: float  # rad, of the whole frame
+    cropped_fov: float  # rad, of the part kept after the central crop to the trained aspect
+    trained_aspect: float
+    trained_fov: float
+
+    @property
+    def aspect(self) -> float:
+        return self.width / self.height
+
+    def warnings(self) -> list[str]:
+        lines = []
+        if abs(self.aspect - self.trained_aspect) > 0.01 * self.trained_aspect:
+            lines.append(f"camera is {self.width}x{self.height} (aspect {self.aspect:.3f}), the policy was trained "
+                         f"at aspect {self.trained_aspect:.3f}: every frame is cropped centrally to "
+                         f"{self.trained_aspect:.3f} before it is resized")
+        if abs(self.cropped_fov - self.trained_fov) > 0.05 * self.trained_fov:
+            lines.append(f"camera horizontal field of view is {self.cropped_fov:.3f} rad after the crop "
+                         f"({math.degrees(self.cropped_fov):.1f} deg), the policy was trained with "
+                         f"{self.trained_fov:.3f} rad ({math.degrees(self.trained_fov):.1f} deg): objects look "
+                         f"{self.trained_fov / self.cropped_fov:.2f}x their trained size")
+        return lines
+
+
+def check_camera(msg: CameraInfo, config: RosEnvConfig) -> CameraCheck | None:
+    """None when camera_info carries no usable intrinsics (fx <= 0 or no size)."""
+    width, height, fx = int(msg.width), int(msg.height), float(msg.k[0]) if len(msg.k) else 0.0
+    if width <= 0 or height <= 0 or not fx > 0:
+        return None
+    trained_aspect = config.image_width / config.image_height
+    kept_width = central_crop(np.empty((height, width, 0), np.uint8), trained_aspect).shape[1]
+    return CameraCheck(width, height, 2.0 * math.atan(width / (2.0 * fx)), 2.0 * math.atan(kept_width / (2.0 * fx)),
+                       trained_aspect, config.trained_horizontal_fov)
 
 
 @dataclass
@@ -111,14 +213,21 @@ class RosEnv(gym.Env):
         self.observation_space = observation_space(self.config.image_height, self.config.image_width)
         self.action_space = gym.spaces.Discrete(len(ACTIONS))
         self.counters: Counter[str] = Counter()
+        self.camera: CameraCheck | None = None  # from the first camera_info, if the robot sends one
         self._tap = tap
+        self._sync = self.config.resolved_sync
+        self._command_type = self.config.resolved_command_type
         self._arenas = ArenaSequence()
         self._partial: dict[int, _Observation] = {}
         self._latest: _Observation | None = None
+        self._latest_pose: tuple[int, tuple[float, float, float]] | None = None  # latest sync: (stamp, pose)
+        self._latest_victim: tuple[float, float] | None = None
+        self._newest_stamp_ns = -1  # of any observation message: where a manual reset starts after
         self._tracker: EpisodeTracker | None = None
         self._awaited_after_ns = -1
         self._awaited_from_ns = 0
         self._arena = (0, 0)
+        self._appearance_sent = ("", "")  # the simulator's randomization and shift as last set (its defaults)
         self._waiting_for_ready = False
         self.stamp_ns = 0  # sim time of the latest observation returned (not in info: see DirectEnv)
         self._create_interfaces()
@@ -127,15 +236,20 @@ class RosEnv(gym.Env):
     def _create_interfaces(self) -> None:
         node, cfg = self.node, self.config
         group = WaiterOnlyGroup()  # taken in the calling thread by self._waiter, never by an executor
+        image_type, on_image = ((Image, self._on_image) if cfg.image_transport == RAW
+                                else (CompressedImage, self._on_compressed_image))
+        # Poses first: one take_all then pairs an image with poses at least as new (latest sync).
         observation_subscriptions = [
-            node.create_subscription(Image, names.TOPIC_IMAGE, self._on_image, qos.SENSOR_QOS, callback_group=group),
-            node.create_subscription(Odometry, names.TOPIC_ODOM, self._on_odom, qos.SENSOR_QOS, callback_group=group),
-            node.create_subscription(PoseStamped, names.TOPIC_VICTIM_POSE, self._on_victim, qos.SENSOR_QOS,
+            node.create_subscription(Odometry, cfg.odom_topic, self._on_odom, qos.SENSOR_QOS, callback_group=group),
+            node.create_subscription(PoseStamped, cfg.victim_topic, self._on_victim, qos.SENSOR_QOS,
+                                     callback_group=group),
+            node.create_subscription(image_type, cfg.subscribed_image_topic, on_image, qos.SENSOR_QOS,
                                      callback_group=group)]
         self._waiter = SubscriptionWaiter(node.context, observation_subscriptions)
         node.create_subscription(MarkerArray, names.TOPIC_ARENA_MARKERS, self._on_markers, qos.LATCHED_QOS)
-        command_type = Twist if cfg.command_topic == names.TOPIC_CMD_VEL else Float64MultiArray
-        self._command_pub = node.create_publisher(command_type, cfg.command_topic, qos.COMMAND_QOS)
+        node.create_subscription(CameraInfo, cfg.camera_info_topic, self._on_camera_info, qos.SENSOR_QOS)
+        self._command_pub = node.create_publisher(COMMAND_TYPES[self._command_type], cfg.command_topic,
+                                                  qos.COMMAND_QOS)
         self._reset_client = node.create_client(Trigger, names.SERVICE_RESET)
         self._parameter_client = node.create_client(SetParameters, f"{cfg.sim_node}/set_parameters")
         self._episode_ready = threading.Event()
@@ -149,12 +263,13 @@ class RosEnv(gym.Env):
             self._episode_ready.set()
         return response
 
-    def _reject(self, topic: str, error: Exception) -> None:
-        self.counters[f"rejected_{topic}"] += 1
-        self.node.get_logger().warn(f"dropped {topic} ({self.counters[f'rejected_{topic}']} so far): {error}",
+    def _reject(self, role: str, error: Exception) -> None:
+        self.counters[f"rejected_{role}"] += 1
+        self.node.get_logger().warn(f"dropped {role} ({self.counters[f'rejected_{role}']} so far): {error}",
                                     throttle_duration_sec=2.0)
 
     def _store(self, stamp_ns: int, **fields: Any) -> None:
+        """exact sync: an observation is complete once all three topics of its stamp are in."""
         observation = self._partial.setdefault(stamp_ns, _Observation(stamp_ns))
         for name, value in fields.items():
             setattr(observation, name, value)
@@ -165,14 +280,41 @@ class RosEnv(gym.Env):
         elif len(self._partial) > 64:  # a topic went silent: do not grow without bound
             self._partial.pop(min(self._partial))
 
+    def _seen(self, stamp_ns: int) -> None:
+        self._newest_stamp_ns = max(self._newest_stamp_ns, stamp_ns)
+
     def _on_image(self, msg: Image) -> None:
+        self._accept_frame(msg, image_to_input)
+
+    def _on_compressed_image(self, msg: CompressedImage) -> None:
+        self._accept_frame(msg, compressed_image_to_input)
+
+    def _accept_frame(self, msg: Any, to_input: Callable[[Any, int, int], np.ndarray]) -> None:
+        """Any size and encoding: decoded, cropped to the policy's aspect and area-resized
+        (sar_msgs_py.images.fit, the simulator's own downsampling)."""
         try:
-            image = image_to_array(msg, (self.config.image_height, self.config.image_width))
+            image = to_input(msg, self.config.image_height, self.config.image_width)
         except MessageError as error:
             return self._reject(names.TOPIC_IMAGE, error)
         stamp = time_to_nanoseconds(msg.header.stamp)
+        self.counters["frames"] += 1
         self._emit(names.TOPIC_IMAGE, msg, stamp)
-        self._store(stamp, image=image)
+        self._seen(stamp)
+        if self._sync == EXACT:
+            return self._store(stamp, image=image)
+        if self._latest_pose is None or self._latest_victim is None:
+            self.counters["frames_without_pose"] += 1
+            return
+        pose_stamp, pose = self._latest_pose
+        if abs(stamp - pose_stamp) > self.config.pose_max_age * 1e9:
+            self.counters["frames_with_stale_pose"] += 1
+            self.node.get_logger().warn(
+                f"frame at {stamp / 1e9:.3f} s dropped: the newest {self.config.odom_topic} is "
+                f"{(stamp - pose_stamp) / 1e9:+.3f} s away (pose_max_age {self.config.pose_max_age} s); "
+                "are the camera, odometry and motion capture on one clock?", throttle_duration_sec=5.0)
+            return
+        if self._latest is None or stamp > self._latest.stamp_ns:
+            self._latest = _Observation(stamp, image, pose, self._latest_victim)
 
     def _on_odom(self, msg: Odometry) -> None:
         try:
@@ -181,7 +323,11 @@ class RosEnv(gym.Env):
             return self._reject(names.TOPIC_ODOM, error)
         stamp = time_to_nanoseconds(msg.header.stamp)
         self._emit(names.TOPIC_ODOM, msg, stamp)
-        self._store(stamp, robot_pose=pose)
+        self._seen(stamp)
+        if self._sync == EXACT:
+            self._store(stamp, robot_pose=pose)
+        else:
+            self._latest_pose = (stamp, pose)
 
     def _on_victim(self, msg: PoseStamped) -> None:
         try:
@@ -190,7 +336,21 @@ class RosEnv(gym.Env):
             return self._reject(names.TOPIC_VICTIM_POSE, error)
         stamp = time_to_nanoseconds(msg.header.stamp)
         self._emit(names.TOPIC_VICTIM_POSE, msg, stamp)
-        self._store(stamp, victim_xy=(x, y))
+        if self._sync == EXACT:
+            self._store(stamp, victim_xy=(x, y))
+        else:  # a victim does not move: its newest pose holds, however old (a latched or slow publisher)
+            self._latest_victim = (x, y)
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        """The first camera_info only: says once if the robot's camera is not the trained one."""
+        if self.camera is not None:
+            return
+        self.camera = check_camera(msg, self.config)
+        if self.camera is None:
+            self.counters["rejected_camera_info"] += 1
+            return
+        for line in self.camera.warnings():
+            self.node.get_logger().warn(line)
 
     def _on_markers(self, msg: MarkerArray) -> None:
         self.last_markers = msg
@@ -239,16 +399,25 @@ class RosEnv(gym.Env):
                 raise TimeoutError(f"{what}: no answer from {client.srv_name} in {self.config.service_timeout} s")
         return future.result()
 
-    def _select_arena(self, arena_seed: int, arena_index: int) -> None:
+    def _select_arena(self, arena_seed: int, arena_index: int, appearance: tuple[str, str]) -> None:
+        """The simulator's seed and arena_index, and its randomization and shift when they change
+        (a simulator that never randomizes need not know those two)."""
         def integer(name: str, value: int) -> ParameterMsg:
             return ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_INTEGER,
                                                                 integer_value=value))
-        request = SetParameters.Request(parameters=[integer("seed", arena_seed),
-                                                    integer("arena_index", arena_index)])
-        response = self._call(self._parameter_client, request, "choosing the arena")
+
+        def string(name: str, value: str) -> ParameterMsg:
+            return ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                                string_value=value))
+        parameters = [integer("seed", arena_seed), integer("arena_index", arena_index)]
+        parameters += [string(name, value) for name, value, sent in zip(("randomization", "shift"), appearance,
+                                                                         self._appearance_sent) if value != sent]
+        response = self._call(self._parameter_client, SetParameters.Request(parameters=parameters),
+                              "choosing the arena")
         failures = [r.reason for r in response.results if not r.successful]
         if failures:
             raise RuntimeError(f"simulator refused the arena parameters: {failures}")
+        self._appearance_sent = appearance
 
     # --- Gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -258,7 +427,7 @@ class RosEnv(gym.Env):
         if self.config.reset_mode == MANUAL_RESET_MODE:
             first_stamp = self._wait_for_manual_reset()
         else:
-            first_stamp = self._reset_simulator()
+            first_stamp = self._reset_simulator(appearance_options(options))
         observation = self._wait_for(lambda o: o.stamp_ns >= first_stamp, self.config.observation_timeout)
         if observation is None:
             raise TimeoutError(f"no observation after reset within {self.config.observation_timeout} s")
@@ -268,9 +437,9 @@ class RosEnv(gym.Env):
         self._awaited_after_ns = self.stamp_ns = observation.stamp_ns
         return observation.image, self._info(observation)
 
-    def _reset_simulator(self) -> int:
+    def _reset_simulator(self, appearance: tuple[str, str]) -> int:
         """Builds the chosen arena in sim_node; returns the stamp of its first observation."""
-        self._select_arena(*self._arena)
+        self._select_arena(*self._arena, appearance)
         response = self._call(self._reset_client, Trigger.Request(), "reset")
         if not response.success:
             raise RuntimeError(f"simulator reset failed: {response.message}")
@@ -297,8 +466,7 @@ class RosEnv(gym.Env):
         # and start after the newest stamp seen so far.
         while self._waiter.take_all():
             pass
-        seen = [*self._partial, *([self._latest.stamp_ns] if self._latest is not None else [])]
-        return max(seen) + 1 if seen else 0
+        return self._newest_stamp_ns + 1
 
     def _wait_for_command_subscriber(self) -> None:
         """Until the simulator's (or robot's) command subscription is matched: reliable QoS only
@@ -328,12 +496,16 @@ class RosEnv(gym.Env):
 
     def _publish_command(self, wheels: WheelSpeeds, stamp_ns: int) -> None:
         """Sends one command; the recorder files it under ``stamp_ns``, the observation it answers."""
-        if self.config.command_topic == names.TOPIC_CMD_VEL:
-            command = wheel_speeds_to_twist(wheels)
+        cfg = self.config
+        if self._command_type == WHEELS:
+            command: Any = Float64MultiArray(data=[wheels.left, wheels.right])
         else:
-            command = Float64MultiArray(data=[wheels.left, wheels.right])
+            command = wheel_speeds_to_twist(wheels, wheel_radius=cfg.wheel_radius, axle_length=cfg.wheel_separation)
+            if self._command_type == TWIST_STAMPED:  # stamped now, on the node's clock (sim time under use_sim_time)
+                command = twist_stamped(command, self.node.get_clock().now().to_msg(), cfg.command_frame_id)
         publish(self._command_pub, command, self.node.context)
-        self._emit(self.config.command_topic, command, stamp_ns)
+        self.counters["commands"] += 1
+        self._emit(names.TOPIC_CMD_VEL, command, stamp_ns)
 
     def step_wait(self) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._tracker is None:

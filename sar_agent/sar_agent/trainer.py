@@ -23,6 +23,7 @@ from sar_agent.checkpoint import (generator_state, load_checkpoint, remove_inter
 from sar_agent.dqn import DQNConfig, DQNLearner, epsilon_at, saved_config
 from sar_agent.replay import ReplayJournal
 from sar_agent.task import stalled
+from sar_sim.randomization import SHIFTS
 
 TRAIN, EVAL, RANDOM = "train", "eval", "random"
 VALIDATE = "validate"  # the mode of validation episodes inside a training run
@@ -45,10 +46,14 @@ class RunConfig:
     eval_epsilon: float = 0.0  # greedy evaluation, as in the paper
     output_dir: Path = Path("runs/default")
     checkpoint: Path | None = None  # weights to evaluate (eval mode); default: output_dir/checkpoint.pt
+    shift: str = ""  # eval / random: the simulator's evaluation shift (sar_sim.randomization.SHIFTS); '' = none
 
     def __post_init__(self) -> None:
         if self.mode not in (TRAIN, EVAL, RANDOM):
             raise ValueError(f"mode must be one of train, eval, random; got '{self.mode}'")
+        if self.shift and (self.mode == TRAIN or self.shift not in SHIFTS):
+            raise ValueError(f"shift must be '' or, in eval and random mode, one of {', '.join(SHIFTS)}; "
+                             f"got '{self.shift}' in {self.mode} mode")
         if self.episodes < 0 or self.eval_episodes < 0 or self.episodes_per_part <= 0 or self.max_steps < 0:
             raise ValueError("episode counts and max_steps must be non-negative (episodes_per_part positive)")
         if not 0.0 <= self.eval_epsilon <= 1.0:
@@ -66,14 +71,17 @@ class RunConfig:
     def run_stem(self) -> str:
         """Names this invocation's logs and bag: train, eval_40, eval_40_eps0.05, random_40.
 
-        Evaluating weights other than the run's checkpoint.pt adds their name: eval_40_best.
+        Evaluating weights other than the run's checkpoint.pt adds their name (eval_40_best), and a
+        shift its own (eval_40_dim_light).
         """
         if self.mode == TRAIN:
             return TRAIN
         stem = f"{self.mode}_{self.eval_episodes}"
         if self.mode == EVAL and self.checkpoint is not None and self.checkpoint.stem != Path(CHECKPOINT_NAME).stem:
             stem += f"_{self.checkpoint.stem}"
-        return f"{stem}_eps{self.eval_epsilon:g}" if self.mode == EVAL and self.eval_epsilon > 0 else stem
+        if self.mode == EVAL and self.eval_epsilon > 0:
+            stem += f"_eps{self.eval_epsilon:g}"
+        return f"{stem}_{self.shift}" if self.shift else stem
 
     @property
     def arena_seed(self) -> int:
@@ -147,6 +155,7 @@ class EpisodeRecord:
     wall_time: float  # s, this episode
     final_distance: float
     timed_out: bool = False  # an observation never came: the episode was cut short
+    shift: str = ""  # the simulator's evaluation shift ('' = none)
 
 
 class RunHooks(Protocol):
@@ -306,7 +315,11 @@ class Runner:
     def _run_episode(self, episode: int, mode: str, epsilon: float, arena_seed: int, step_limit: int,
                      part: int | None = None) -> EpisodeRecord:
         training = mode == TRAIN
-        options = {"arena_seed": arena_seed, "arena_index": episode, "max_steps": step_limit}
+        options = {"arena_seed": arena_seed, "arena_index": episode, "max_steps": step_limit,
+                   # Training episodes are randomized as the learner's preset says; the others as the
+                   # simulator itself is set up ('' : nominal unless its randomize.* say otherwise).
+                   "randomization": self.learner.cfg.randomization if training else "",
+                   "shift": self.run.shift if mode in (EVAL, RANDOM) else ""}
         self.hooks.on_episode_start(mode, episode)  # first, so a recorder sees the reset too
         obs, info = self.env.reset(options=options)
         frames = FrameStack(self.learner.cfg.frame_stack if self.learner else 1)
@@ -359,7 +372,7 @@ class Runner:
         return EpisodeRecord(mode, episode // self.run.episodes_per_part if part is None else part, episode,
                              steps, success, float(episode_return), epsilon,
                              float(np.mean(losses)) if losses else math.nan, arena_seed, episode,
-                             steps / wall if wall > 0 else 0.0, wall, distance, timed_out)
+                             steps / wall if wall > 0 else 0.0, wall, distance, timed_out, options["shift"])
 
     # --- validation (model selection) -----------------------------------------------------
     def _validation_due(self) -> int | None:
@@ -459,7 +472,7 @@ class Runner:
     def write_summary(self, wall_time: float) -> dict[str, Any]:
         """The run's tables as JSON next to its CSV log (what README tables are made from)."""
         summary = {"mode": self.run.mode, "preset": self.learner.cfg.preset if self.learner else "random",
-                   "arena_seed": self.run.arena_seed, "step_limit": self.run.step_limit,
+                   "arena_seed": self.run.arena_seed, "step_limit": self.run.step_limit, "shift": self.run.shift,
                    "wall_time_s": wall_time, "table2": summarize(self.records)}
         if self.run.mode == TRAIN:
             summary["table1"] = per_part(self.records, self.run.episodes_per_part)

@@ -10,37 +10,49 @@ import math
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Pose, Twist
-from sensor_msgs.msg import Image
+from geometry_msgs.msg import Pose, Twist, TwistStamped
+from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Float64MultiArray
 
 from sar_msgs_py.epuck import AXLE_LENGTH, MAX_WHEEL_SPEED, WHEEL_RADIUS, WheelSpeeds, \
     clip_wheel_speeds, twist_to_wheels, wheels_to_twist
-
-RGB8 = "rgb8"
+from sar_msgs_py.images import RGB8, ImageDecodeError, decode, decode_compressed, decode_fitted, fit
 
 
 class MessageError(ValueError):
     """A message that cannot be used as it is."""
 
 
-def image_to_array(msg: Image, expected_shape: tuple[int, int] | None = None) -> np.ndarray:
-    """``sensor_msgs/Image`` (rgb8) to an HxWx3 uint8 array (a copy the caller owns)."""
-    if msg.encoding != RGB8:
-        raise MessageError(f"image encoding is '{msg.encoding}', expected '{RGB8}'")
-    height, width = int(msg.height), int(msg.width)
-    if expected_shape is not None and (height, width) != tuple(expected_shape):
-        raise MessageError(f"image is {width}x{height}, expected {expected_shape[1]}x{expected_shape[0]}")
-    if height <= 0 or width <= 0:
-        raise MessageError(f"image has no pixels ({width}x{height})")
-    row_bytes = width * 3
-    if int(msg.step) < row_bytes:
-        raise MessageError(f"image step {msg.step} is shorter than a row of {row_bytes} bytes")
-    data = np.frombuffer(bytes(msg.data), dtype=np.uint8)
-    if data.size != int(msg.step) * height:
-        raise MessageError(f"image data has {data.size} bytes, expected step*height = {msg.step * height}")
-    rows = data.reshape(height, int(msg.step))[:, :row_bytes]
-    return rows.reshape(height, width, 3).copy()
+def image_to_array(msg: Image) -> np.ndarray:
+    """``sensor_msgs/Image`` of any size in any encoding of ``sar_msgs_py.images`` to an HxWx3 uint8
+    RGB array the caller owns."""
+    try:
+        return decode(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.data)
+    except ImageDecodeError as error:
+        raise MessageError(str(error)) from None
+
+
+def image_to_input(msg: Image, height: int, width: int) -> np.ndarray:
+    """``sensor_msgs/Image`` straight to the network's height x width x 3 RGB input: exactly
+    ``fit(image_to_array(msg), height, width)``, without building the full-size RGB frame."""
+    try:
+        return decode_fitted(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.data, height, width)
+    except ImageDecodeError as error:
+        raise MessageError(str(error)) from None
+
+
+def compressed_image_to_input(msg: CompressedImage, height: int, width: int) -> np.ndarray:
+    return fit(compressed_image_to_array(msg), height, width)
+
+
+def compressed_image_to_array(msg: CompressedImage) -> np.ndarray:
+    """``sensor_msgs/CompressedImage`` (JPEG or PNG, e.g. ``image_raw/compressed``) to HxWx3 uint8 RGB."""
+    if not len(msg.data):
+        raise MessageError("compressed image has no data")
+    try:
+        return decode_compressed(msg.data)
+    except ImageDecodeError as error:
+        raise MessageError(f"{error} (format '{msg.format}')") from None
 
 
 def array_to_image(pixels: np.ndarray, stamp: Time, frame_id: str, msg: Image | None = None) -> Image:
@@ -70,10 +82,21 @@ def twist_to_wheel_speeds(msg: Twist, limit: float = MAX_WHEEL_SPEED) -> tuple[W
         raise MessageError(f"cmd_vel: {error}") from error
 
 
-def wheel_speeds_to_twist(speeds: WheelSpeeds) -> Twist:
-    """Wheel speeds to the ``cmd_vel`` that produces them."""
+def wheel_speeds_to_twist(speeds: WheelSpeeds, *, wheel_radius: float = WHEEL_RADIUS,
+                          axle_length: float = AXLE_LENGTH) -> Twist:
+    """Wheel speeds to the ``cmd_vel`` that produces them on a driver with this geometry (the
+    epuck_ros2 driver's ``wheel_distance`` is 0.05685 m, the simulator's axle 0.052 m)."""
     msg = Twist()
-    msg.linear.x, msg.angular.z = wheels_to_twist(speeds, wheel_radius=WHEEL_RADIUS, axle_length=AXLE_LENGTH)
+    msg.linear.x, msg.angular.z = wheels_to_twist(speeds, wheel_radius=wheel_radius, axle_length=axle_length)
+    return msg
+
+
+def twist_stamped(twist: Twist, stamp: Time, frame_id: str) -> TwistStamped:
+    """``geometry_msgs/TwistStamped`` (diff_drive_controller on Jazzy, webots_ros2_epuck)."""
+    msg = TwistStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.twist = twist
     return msg
 
 

@@ -26,6 +26,7 @@ SERVICE_EPISODE_READY = "~/episode_ready"  # std_srvs/srv/Trigger
 # Agent outputs (live state for plots and recorders).
 TOPIC_AGENT_STEP = "agent/step"  # diagnostic_msgs/msg/DiagnosticArray, one per control step
 TOPIC_AGENT_EPISODE = "agent/episode"  # diagnostic_msgs/msg/DiagnosticArray, one per episode
+TOPIC_AGENT_STATUS = "agent/status"  # diagnostic_msgs/msg/DiagnosticArray, 1 Hz counters
 
 # Node names.
 SIM_NODE_NAME = "sar_sim"
@@ -56,5 +57,6 @@ STEP_KEYS = ("mode", "episode", "step", "action", "reward", "epsilon", "q_values
 EPISODE_STATUS_NAME = "sar_agent/episode"
 EPISODE_KEYS = (
     "mode", "part", "episode", "steps", "success", "return", "epsilon", "loss",
-    "arena_seed", "arena_index", "steps_per_second", "wall_time",
+    "arena_seed", "arena_index", "steps_per_second", "wall_time", "shift",
 )
+STATUS_NAME = "sar_agent/status"

@@ -15,3 +15,19 @@ sar_sim:
     physics_hz: 120
     dynamic_obstacles: false
     distinct_wall_colours: true
+    # Evaluation shift and named randomization for the next resets (the agent sets them); '' = none.
+    randomization: ""
+    shift: ""
+    # Domain randomization, drawn per arena from its own seed stream; these defaults are off.
+    randomize:
+      light_direction_jitter: 0.0
+      ambient_scale: [1.0, 1.0]
+      diffuse_scale: [1.0, 1.0]
+      colour_jitter: 0.0
+      render_scales: [1]
+      blur_sigma: [0.0, 0.0]
+      brightness_jitter: 0.0
+      contrast_jitter: 0.0
+      pixel_noise: [0.0, 0.0]
+      latency: [0.0, 0.0]
+      wheel_noise: 0.0

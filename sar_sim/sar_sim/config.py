@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from sar_msgs_py import epuck
+from sar_sim.randomization import RandomizationConfig
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,8 @@ class SimConfig:
     obstacle_mass: float = 0.2  # kg, used only with dynamic_obstacles
     distinct_wall_colours: bool = True  # one colour per wall: a visual compass, as real rubble has
     arena: ArenaConfig = field(default_factory=ArenaConfig)
+    # What each arena's appearance is drawn from (sar_sim.randomization); off by default.
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
 
     def __post_init__(self) -> None:
         if not 0.01 <= self.control_period <= 10.0:

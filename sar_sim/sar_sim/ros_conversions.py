@@ -13,7 +13,8 @@ from sar_msgs_py.conversions import yaw_to_quaternion
 from sar_sim.arena import ArenaLayout
 from sar_sim.camera import Intrinsics
 from sar_sim.config import ArenaConfig
-from sar_sim.world import AXLE_HEIGHT, OBSTACLE_RGBA, VICTIM_RGBA, RobotState
+from sar_sim.randomization import Appearance
+from sar_sim.world import AXLE_HEIGHT, RobotState
 
 
 def odometry(state: RobotState, stamp: Time, msg: Odometry | None = None) -> Odometry:
@@ -69,9 +70,8 @@ def _marker(ns: str, marker_id: int, shape: int, xyz: tuple[float, float, float]
     return marker
 
 
-def arena_markers(layout: ArenaLayout, arena: ArenaConfig, wall_rgbas: tuple[tuple[float, ...], ...],
-                  stamp: Time) -> MarkerArray:
-    """Walls, boxes and victim as markers so RViz or Foxglove can draw the scene."""
+def arena_markers(layout: ArenaLayout, arena: ArenaConfig, appearance: Appearance, stamp: Time) -> MarkerArray:
+    """Walls, boxes and victim as markers, in the arena's colours, so RViz or Foxglove can draw the scene."""
     msg = MarkerArray()
     clear = Marker()
     clear.action = Marker.DELETEALL
@@ -82,11 +82,12 @@ def arena_markers(layout: ArenaLayout, arena: ArenaConfig, wall_rgbas: tuple[tup
     walls = (((s + t / 2, 0.0), (t, length)), ((-s - t / 2, 0.0), (t, length)),
              ((0.0, s + t / 2), (length, t)), ((0.0, -s - t / 2), (length, t)))
     for i, ((x, y), (sx, sy)) in enumerate(walls):
-        msg.markers.append(_marker("walls", i, Marker.CUBE, (x, y, h / 2), 0.0, (sx, sy, h), wall_rgbas[i], stamp))
+        msg.markers.append(_marker("walls", i, Marker.CUBE, (x, y, h / 2), 0.0, (sx, sy, h), appearance.wall_rgbas[i],
+                                   stamp))
     for i, box in enumerate(layout.obstacles):
         msg.markers.append(_marker("obstacles", i, Marker.CUBE, (box.x, box.y, box.size / 2), box.yaw,
-                                   (box.size, box.size, box.size), OBSTACLE_RGBA, stamp))
+                                   (box.size, box.size, box.size), appearance.obstacle_rgba, stamp))
     diameter = 2.0 * epuck.BODY_RADIUS
     msg.markers.append(_marker("victim", 0, Marker.CYLINDER, (*layout.victim_xy, epuck.BODY_HEIGHT / 2), 0.0,
-                               (diameter, diameter, epuck.BODY_HEIGHT), VICTIM_RGBA, stamp))
+                               (diameter, diameter, epuck.BODY_HEIGHT), appearance.victim_rgba, stamp))
     return msg

@@ -39,12 +39,28 @@ from sar_sim import ros_conversions as convert
 from sar_sim.arena import generate_arena
 from sar_sim.camera import intrinsics
 from sar_sim.config import ArenaConfig, SimConfig
-from sar_sim.world import World, wall_colours
+from sar_sim.randomization import RANDOMIZATIONS, SHIFTS, RandomizationConfig
+from sar_sim.world import World, appearance_for
 
 LOCKSTEP, REALTIME = "lockstep", "realtime"
 STOPPED = WheelSpeeds(0.0, 0.0)
-# Parameters that may change while the node runs; the rest shape the world and are read-only.
-DYNAMIC_PARAMETERS = {"seed", "arena_index"}
+# Parameters that may change while the node runs (the agent sets them before each reset); the
+# rest shape the world and are read-only.
+DYNAMIC_PARAMETERS = {"seed", "arena_index", "randomization", "shift"}
+# The randomize.* parameters: RandomizationConfig fields and their descriptions.
+RANDOMIZE_PARAMETERS: dict[str, str] = {
+    "light_direction_jitter": "rad: light azimuth within +-x, elevation within +-x/2 of nominal, per arena",
+    "ambient_scale": "[low, high]: ambient light times U(low, high), per arena",
+    "diffuse_scale": "[low, high]: diffuse light times U(low, high), per arena",
+    "colour_jitter": "each surface's RGB (0-1) moves by U(-x, x), per arena",
+    "render_scales": "render at k x the camera size and area-resize, k drawn per arena from this list",
+    "blur_sigma": "[low, high] px of Gaussian blur, per arena",
+    "brightness_jitter": "grey levels: each frame offset by U(-x, x)",
+    "contrast_jitter": "each frame scaled about mid-grey by U(1 - x, 1 + x)",
+    "pixel_noise": "[low, high] grey levels of per-pixel Gaussian noise std, drawn per arena",
+    "latency": "[low, high] s before a command reaches the wheels, per arena",
+    "wheel_noise": "relative std of each wheel's speed, per command",
+}
 # Lockstep loop: how long one wait blocks (Ctrl-C is polled in between) and how often the executor
 # gets a turn for what the waiter does not watch (the status timer); service requests wake it at once.
 COMMAND_WAIT_SEC = 0.05
@@ -141,18 +157,41 @@ class SimNode(Node):
                              floating_point_range=_float_range(0.0, COMMAND_WAIT_SEC))
         distinct = self._declare("distinct_wall_colours", defaults.distinct_wall_colours,
                                  "one colour per wall (a heading cue); false = all grey")
+        self._declare("randomization", "", "named randomization for the next resets (" + " | ".join(RANDOMIZATIONS)
+                      + "); '' = the randomize.* parameters")
+        self._declare("shift", "", "evaluation shift for the next resets (" + " | ".join(SHIFTS) + "); '' = none")
         sim_config = SimConfig(control_period=float(control_period), physics_hz=int(physics_hz),
                                image_width=int(width), image_height=int(height), horizontal_fov=float(fov),
                                dynamic_obstacles=bool(dynamic), distinct_wall_colours=bool(distinct),
-                               arena=replace(arena, num_obstacles=int(obstacles)))
+                               arena=replace(arena, num_obstacles=int(obstacles)),
+                               randomization=self._declare_randomization())
         node_config = SimNodeConfig(mode=str(mode), real_time_factor=float(rtf), camera_hz=float(camera_hz),
                                     command_poll_period=float(poll))
         return sim_config, node_config
 
+    def _declare_randomization(self) -> RandomizationConfig:
+        """randomize.<field> parameters onto RandomizationConfig (off by default: today's world)."""
+        defaults = RandomizationConfig()
+        values = {}
+        for name, description in RANDOMIZE_PARAMETERS.items():
+            default = getattr(defaults, name)
+            if isinstance(default, tuple):  # [0, 4] arrives as integers, [0.0, 4.0] as doubles: take either
+                value = self._declare(f"randomize.{name}", list(default), description, dynamic_typing=True)
+                values[name] = tuple(type(default[0])(v) for v in value)
+            else:
+                values[name] = type(default)(self._declare(f"randomize.{name}", default, description))
+        return RandomizationConfig(**values)
+
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        known = {"randomization": RANDOMIZATIONS, "shift": SHIFTS}
         for parameter in parameters:
             if parameter.name in ("seed", "arena_index") and parameter.type_ != Parameter.Type.INTEGER:
                 return SetParametersResult(successful=False, reason=f"{parameter.name} must be an integer")
+            if parameter.name in known:
+                value = parameter.value
+                if parameter.type_ != Parameter.Type.STRING or (value and value not in known[parameter.name]):
+                    return SetParametersResult(successful=False, reason=(
+                        f"{parameter.name} must be '' or one of {', '.join(known[parameter.name])}, got {value!r}"))
         return SetParametersResult(successful=True)
 
     # --- interfaces ------------------------------------------------------------------------
@@ -215,13 +254,16 @@ class SimNode(Node):
         requested = int(self.get_parameter("arena_index").value)
         index = requested if requested >= 0 else self._next_arena_index
         layout = generate_arena(self.sim_config.arena, seed, index)
-        self._world.reset(layout)
+        named = str(self.get_parameter("randomization").value)
+        self._world.reset(layout, appearance_for(self.sim_config, seed, index,
+                                                 RANDOMIZATIONS[named] if named else None,
+                                                 str(self.get_parameter("shift").value)))
         self._command, self._last_command_ns = STOPPED, self._world.sim_time_ns
         self._next_arena_index = index + 1
         self.counters["resets"] += 1
         stamp = self._stamp()
-        self._markers_pub.publish(convert.arena_markers(layout, self.sim_config.arena,
-                                                        wall_colours(self.sim_config), stamp))
+        self._markers_pub.publish(convert.arena_markers(layout, self.sim_config.arena, self._world.appearance,
+                                                        stamp))
         self._publish_observation()
         return seed, index
 
@@ -268,6 +310,8 @@ class SimNode(Node):
         status = DiagnosticStatus(level=DiagnosticStatus.OK, name="sar_sim", message=self.node_config.mode)
         status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
         status.values.append(KeyValue(key="sim_time_ns", value=str(self._world.sim_time_ns)))
+        for name in ("randomization", "shift"):
+            status.values.append(KeyValue(key=name, value=str(self.get_parameter(name).value)))
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self._stamp()
         self._status_pub.publish(msg)

@@ -7,6 +7,7 @@ Every PyBullet call names ``physicsClientId`` so several worlds can live in one 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -19,19 +20,20 @@ from sar_msgs_py.epuck import WheelSpeeds
 from sar_sim.arena import ArenaLayout
 from sar_sim.camera import vertical_fov
 from sar_sim.config import SimConfig
+from sar_sim.randomization import Appearance, RandomizationConfig, apply_shift, camera_image, draw_appearance, \
+    frame_rng, motion_rng, nominal_appearance
 
 AXLE_HEIGHT = epuck.WHEEL_RADIUS  # base_link sits on the wheel axle
-FLOOR_RGBA = (0.55, 0.53, 0.50, 1.0)
-OBSTACLE_RGBA = (0.62, 0.45, 0.25, 1.0)
-VICTIM_RGBA = (0.9, 0.1, 0.1, 1.0)
-GREY_WALL_RGBA = (0.7, 0.7, 0.7, 1.0)
-# +x, -x, +y, -y walls. Distinct colours give the camera-only agent a heading cue.
-WALL_RGBAS = ((0.2, 0.3, 0.85, 1.0), (0.9, 0.8, 0.15, 1.0), (0.2, 0.7, 0.3, 1.0), (0.6, 0.3, 0.7, 1.0))
 
 
-def wall_colours(config: SimConfig) -> tuple[tuple[float, ...], ...]:
-    """RGBA of the +x, -x, +y and -y walls."""
-    return WALL_RGBAS if config.distinct_wall_colours else (GREY_WALL_RGBA,) * 4
+def appearance_for(config: SimConfig, seed: int, index: int, randomization: RandomizationConfig | None = None,
+                   shift: str = "") -> Appearance:
+    """Arena (seed, index)'s appearance: drawn from ``randomization`` (default: the config's own),
+    then under ``shift`` ('' = none)."""
+    nominal = nominal_appearance(config.distinct_wall_colours)
+    drawn = draw_appearance(randomization or config.randomization, seed, index,
+                            (config.image_width, config.image_height), nominal)
+    return apply_shift(drawn, shift)
 
 
 def urdf_path() -> Path:
@@ -62,15 +64,25 @@ class World:
         self._wheel_joints: tuple[int, int] = (-1, -1)
         self._obstacles: list[int] = []
         self.layout: ArenaLayout | None = None
+        self.appearance = nominal_appearance(config.distinct_wall_colours)
+        self._frame_rng = self._motion_rng = np.random.default_rng(0)  # replaced at each reset
+        # Commands not yet at the wheels (latency): (the substep they arrive at, wheel speeds).
+        self._in_transit: deque[tuple[int, WheelSpeeds]] = deque()
+        self._latency_substeps = 0
         aspect = config.image_width / config.image_height
         fov_deg = math.degrees(vertical_fov(config.horizontal_fov, config.image_width, config.image_height))
         self._projection = pb.computeProjectionMatrixFOV(fov_deg, aspect, config.camera_near,
                                                          config.camera_far, physicsClientId=self._client)
 
     # --- lifecycle -------------------------------------------------------------------------
-    def reset(self, layout: ArenaLayout) -> None:
-        """Rebuild the world from scratch so its future depends on the layout only, not on history."""
+    def reset(self, layout: ArenaLayout, appearance: Appearance | None = None) -> None:
+        """Rebuild the world from scratch so its future depends on the layout (and the appearance)
+        only, not on history. ``appearance`` defaults to the nominal one."""
         cid = self._client
+        self.appearance = appearance or nominal_appearance(self.config.distinct_wall_colours)
+        self._frame_rng, self._motion_rng = frame_rng(layout.seed, layout.index), motion_rng(layout.seed, layout.index)
+        self._latency_substeps = round(self.appearance.latency * self.config.physics_hz)
+        self._in_transit.clear()
         pb.resetSimulation(physicsClientId=cid)
         pb.setGravity(0.0, 0.0, -9.81, physicsClientId=cid)
         pb.setTimeStep(1.0 / self.config.physics_hz, physicsClientId=cid)
@@ -79,7 +91,7 @@ class World:
         self._obstacles = [self._add_box(o.x, o.y, o.yaw, o.size) for o in layout.obstacles]
         self._victim = self._add_epuck(*layout.victim_xy, yaw=0.0, fixed=True)
         for link in range(-1, pb.getNumJoints(self._victim, physicsClientId=cid)):
-            pb.changeVisualShape(self._victim, link, rgbaColor=VICTIM_RGBA, physicsClientId=cid)
+            pb.changeVisualShape(self._victim, link, rgbaColor=self.appearance.victim_rgba, physicsClientId=cid)
         self._robot = self._add_epuck(*layout.agent_xy, yaw=layout.agent_yaw, fixed=False)
         self._wheel_joints = self._configure_robot(self._robot)
         self.layout = layout
@@ -105,10 +117,10 @@ class World:
     def _build_floor_and_walls(self) -> None:
         arena = self.config.arena
         outer = arena.half_size + arena.wall_thickness
-        self._add_static_box((0.0, 0.0, -0.005), (outer, outer, 0.005), FLOOR_RGBA)
+        self._add_static_box((0.0, 0.0, -0.005), (outer, outer, 0.005), self.appearance.floor_rgba)
         h, t = arena.wall_height / 2.0, arena.wall_thickness / 2.0
         offset = arena.half_size + t
-        colours = wall_colours(self.config)
+        colours = self.appearance.wall_rgbas
         self._add_static_box((offset, 0.0, h), (t, outer, h), colours[0])
         self._add_static_box((-offset, 0.0, h), (t, outer, h), colours[1])
         self._add_static_box((0.0, offset, h), (outer, t, h), colours[2])
@@ -117,7 +129,8 @@ class World:
     def _add_box(self, x: float, y: float, yaw: float, size: float) -> int:
         mass = self.config.obstacle_mass if self.config.dynamic_obstacles else 0.0
         half = size / 2.0
-        return self._add_static_box((x, y, half), (half, half, half), OBSTACLE_RGBA, yaw=yaw, mass=mass)
+        return self._add_static_box((x, y, half), (half, half, half), self.appearance.obstacle_rgba, yaw=yaw,
+                                    mass=mass)
 
     def _add_epuck(self, x: float, y: float, yaw: float, fixed: bool) -> int:
         cid = self._client
@@ -148,15 +161,29 @@ class World:
 
     # --- stepping --------------------------------------------------------------------------
     def advance(self, speeds: WheelSpeeds, substeps: int) -> None:
-        """Hold the wheel speeds (clipped to the motor limit) for ``substeps`` physics steps."""
+        """Command the wheel speeds (clipped to the motor limit), then run ``substeps`` physics steps.
+
+        The command reaches the wheels after the appearance's latency (at once by default); until
+        then the wheels keep the command before it.
+        """
         self._require_layout()
+        noise = self.appearance.wheel_noise
+        if noise:
+            left, right = 1.0 + noise * self._motion_rng.standard_normal(2)
+            speeds = WheelSpeeds(speeds.left * float(left), speeds.right * float(right))
         limit = self.config.max_wheel_speed
         clipped = WheelSpeeds(float(np.clip(speeds.left, -limit, limit)),
                               float(np.clip(speeds.right, -limit, limit)))
-        self._apply_wheels(clipped, self._wheel_joints, self._robot)
-        for _ in range(substeps):
-            pb.stepSimulation(physicsClientId=self._client)
-        self._total_substeps += substeps
+        now, end = self._total_substeps, self._total_substeps + substeps
+        self._in_transit.append((now + self._latency_substeps, clipped))
+        while now < end:
+            while self._in_transit and self._in_transit[0][0] <= now:
+                self._apply_wheels(self._in_transit.popleft()[1], self._wheel_joints, self._robot)
+            until = min(self._in_transit[0][0], end) if self._in_transit else end
+            for _ in range(until - now):
+                pb.stepSimulation(physicsClientId=self._client)
+            now = until
+        self._total_substeps = end
 
     def step(self, speeds: WheelSpeeds) -> None:
         """One control period at the given wheel speeds."""
@@ -194,7 +221,8 @@ class World:
         return any(c[2] != floor for c in contacts)
 
     def render(self) -> np.ndarray:
-        """The camera image as an HxWx3 uint8 array (ER_TINY_RENDERER: deterministic, CPU)."""
+        """The camera image as an HxWx3 uint8 array (ER_TINY_RENDERER: deterministic, CPU), rendered
+        at the appearance's size and lit by its light, then through its frame effects."""
         self._require_layout()
         cid = self._client
         position, orientation = pb.getBasePositionAndOrientation(self._robot, physicsClientId=cid)
@@ -203,11 +231,14 @@ class World:
         eye = np.asarray(position) + rotation @ mount
         target = eye + rotation[:, 0]
         view = pb.computeViewMatrix(eye.tolist(), target.tolist(), rotation[:, 2].tolist(), physicsClientId=cid)
-        width, height = self.config.image_width, self.config.image_height
+        camera_size = (self.config.image_width, self.config.image_height)
+        width, height = self.appearance.render_size or camera_size
+        # Explicit light arguments every time: TinyRenderer keeps the last ones it was given.
         _, _, rgba, _, _ = pb.getCameraImage(width, height, view, self._projection, shadow=0,
-                                             renderer=pb.ER_TINY_RENDERER,
-                                             flags=pb.ER_NO_SEGMENTATION_MASK, physicsClientId=cid)
-        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3].copy()
+                                             renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK,
+                                             physicsClientId=cid, **self.appearance.lighting.renderer_arguments())
+        rendered = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
+        return camera_image(rendered, self.appearance, camera_size, self._frame_rng)
 
     def _require_layout(self) -> None:
         if self.layout is None:

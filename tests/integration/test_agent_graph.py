@@ -39,8 +39,10 @@ from rclpy.parameter import parameter_value_to_python
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
+from parameters import flatten
 from rosgraph import ros_graph
 from sar_agent.agent_node import LEARNER_OVERRIDES
+from sar_agent.profiles import PROFILE_KEYS
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import DQNLearner, make_config
 from sar_agent.envs import DirectEnv
@@ -283,13 +285,15 @@ class FakeSimulator:
             self.x -= 0.05
             self.publish_good()
             return
+        # Frames of any size and common encoding are taken (and resized); these three cannot be.
         stamp = seconds_to_time(self.stamp_ns / 1e9)
-        small = array_to_image(np.zeros((10, 10, 3), np.uint8), stamp, names.FRAME_CAMERA_OPTICAL)
-        bgr = array_to_image(np.zeros((self.HEIGHT, self.WIDTH, 3), np.uint8), stamp, names.FRAME_CAMERA_OPTICAL)
-        bgr.encoding = "bgr8"
+        empty = Image(height=0, width=10, encoding="rgb8", step=30)
+        empty.header.stamp = stamp
+        depth = array_to_image(np.zeros((self.HEIGHT, self.WIDTH, 3), np.uint8), stamp, names.FRAME_CAMERA_OPTICAL)
+        depth.encoding = "16UC1"
         short = array_to_image(np.zeros((self.HEIGHT, self.WIDTH, 3), np.uint8), stamp, names.FRAME_CAMERA_OPTICAL)
         short.data = short.data[: len(short.data) // 2]
-        for image in (small, bgr, short):
+        for image in (empty, depth, short):
             self.image_pub.publish(image)
         self.odom_pub.publish(self.odometry(math.nan, stamp))
         victim = self.victim(stamp)
@@ -407,7 +411,7 @@ def test_manual_reset_stops_the_robot_and_starts_after_episode_ready() -> None:
 
 
 def test_reset_mode_is_checked() -> None:
-    with pytest.raises(ValueError, match="reset_mode must be 'service' or 'manual'"):
+    with pytest.raises(ValueError, match="reset_mode must be one of 'service', 'manual', got 'by_hand'"):
         RosEnvConfig(reset_mode="by_hand")
 
 
@@ -609,7 +613,7 @@ def test_launch_xml_names_real_executables_and_declared_parameters(tmp_path: Pat
         assert path.read_text() == source.read_text(), f"installed {path} is stale (make install)"
         document = yaml.safe_load(path.read_text())
         assert list(document) == [name], f"{path} is not for node {name}"
-        yamls[name] = document[name]["ros__parameters"]
+        yamls[name] = flatten(document[name]["ros__parameters"])
 
     with sim_node(tmp_path / "sim.log", "--params-file", str(files[names.SIM_NODE_NAME])) as sim:
         # Meanwhile: the agent's declared parameters, loaded exactly as the launch file loads them.
@@ -626,7 +630,8 @@ def test_launch_xml_names_real_executables_and_declared_parameters(tmp_path: Pat
     for name in nodes:
         for param in overrides[name]:
             assert param in declared[name], f"<param name='{param}'> is not declared by {name}"
-        own = set(declared[name]) - framework
+        # The agent's file leaves out what robot_profile sets, so the profile's defaults apply.
+        own = set(declared[name]) - framework - (set(PROFILE_KEYS) if name == names.AGENT_NODE_NAME else set())
         assert set(yamls[name]) - {"use_sim_time"} == own, (
             f"{files[name].name}: missing {sorted(own - set(yamls[name]))}, "
             f"undeclared {sorted(set(yamls[name]) - own - {'use_sim_time'})}")

@@ -26,3 +26,14 @@ def test_bench_sim_steps_a_real_sim_node_through_ros_env() -> None:
     ros = float(re.search(rf"ROS lockstep steps/s \(separate client process\):\s+{FIGURE}", text).group(1))
     ratio = float(re.search(rf"ratio ROS / core \(median of 2 rounds\):\s+{FIGURE}", text).group(1))
     assert core > 0 and ros > 0 and ratio > 0
+
+
+def test_bench_camera_prints_the_adapter_cost_and_render_ratios() -> None:
+    text = run_benchmark("bench_camera.py", "--frames", "20", "--steps", "20", "--rounds", "2",
+                         "--hires-steps", "2")
+    assert float(re.search(rf"640x480 rgb8\s+{FIGURE}\s+target <= 1 ms", text).group(1)) > 0
+    for encoding in ("bgra8", "mono8", "yuv422_yuy2", r"jpeg \(compressed\)"):
+        assert re.search(rf"640x480 {encoding}\s+{FIGURE}", text), encoding
+    assert len(re.findall(r"^round \d: native", text, re.MULTILINE)) == 2
+    assert float(re.search(rf"render 160x120\s+{FIGURE} steps/s\s+ratio {FIGURE}", text).group(2)) > 0
+    assert re.search(rf"randomization 'train'\s+{FIGURE} steps/s", text)

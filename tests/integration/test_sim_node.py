@@ -36,6 +36,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
+from parameters import flatten
 from rosgraph import spin_until
 from sar_msgs_py import epuck
 from sar_msgs_py.conversions import image_to_array, time_to_nanoseconds
@@ -50,7 +51,7 @@ OBSERVATION = ("image_raw", "camera_info", "odom", "victim_pose", "clock")
 TYPES = {"image_raw": Image, "camera_info": CameraInfo, "odom": Odometry, "victim_pose": PoseStamped}
 # Declared by rclpy itself on every node, not by sim_node.
 RCLPY_PARAMETERS = {"use_sim_time", "start_type_description_service"}
-DYNAMIC = {"seed", "arena_index"}
+DYNAMIC = {"seed", "arena_index", "randomization", "shift"}
 STEP_TIMEOUT = 10.0  # s of wall time for anything that normally takes milliseconds
 
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
@@ -329,7 +330,7 @@ def _lockstep_run(sim: Sim, publisher: object, commands: list, period_ns: int) -
 
 # --- the default sim ---------------------------------------------------------------------------
 def test_default_yaml_matches_declared_parameters(sim: Sim, ros: Ros) -> None:
-    defaults = yaml.safe_load(SIM_YAML.read_text())["sar_sim"]["ros__parameters"]
+    defaults = flatten(yaml.safe_load(SIM_YAML.read_text())["sar_sim"]["ros__parameters"])
     listed = ros.call(ListParameters, "/sar_sim/list_parameters", ListParameters.Request()).result.names
     declared = set(listed) - RCLPY_PARAMETERS
     assert declared == set(defaults), (sorted(declared - set(defaults)), sorted(set(defaults) - declared))
@@ -348,8 +349,8 @@ def test_lockstep_gives_one_observation_set_per_cmd_vel(sim: Sim) -> None:
     commands = [twist(0.05, 0.0), twist(0.0, 1.0), twist(0.1, -0.5), twist(), twist(0.03, 0.2), twist(0.05)]
     observations = _lockstep_run(sim, sim.cmd_vel, commands, period_ns=500_000_000)
     last = observations[-1]
-    image = image_to_array(last["image_raw"], expected_shape=(epuck.CAMERA_HEIGHT, epuck.CAMERA_WIDTH))
-    assert image.dtype == np.uint8
+    image = image_to_array(last["image_raw"])
+    assert image.dtype == np.uint8 and image.shape == (epuck.CAMERA_HEIGHT, epuck.CAMERA_WIDTH, 3)
     info = last["camera_info"]
     assert (info.width, info.height) == (52, 39)
     fx = (52 / 2) / math.tan(epuck.CAMERA_HORIZONTAL_FOV / 2)
@@ -551,7 +552,7 @@ def test_parameters_are_respected(ros: Ros, log_dir: Path) -> None:
         for observation in observations:
             image = observation["image_raw"]
             assert (image.width, image.height, image.step, len(image.data)) == (64, 48, 192, 64 * 48 * 3)
-            assert image_to_array(image, expected_shape=(48, 64)).shape == (48, 64, 3)
+            assert image_to_array(image).shape == (48, 64, 3)
         info = observations[-1]["camera_info"]
         assert (info.width, info.height) == (64, 48)
         fx = (64 / 2) / math.tan(0.84 / 2)  # fx = (w/2) / tan(hfov/2), square pixels

@@ -147,3 +147,20 @@ def test_bad_paths_exit_non_zero(tmp_path: Path, capsys: pytest.CaptureFixture[s
     errors = capsys.readouterr().err.strip().splitlines()
     assert len(errors) == 4 and all(e.startswith("bag_report: error: ") for e in errors)
     assert "empty bag" in errors[-1] and "not an MCAP file" in errors[2]
+
+
+def test_table2_has_one_row_per_shift_in_the_order_run(tmp_path: Path) -> None:
+    """An evaluation with shift:=all records every shift into one bag: Table 2 splits it again."""
+    specs = [bagtools.EpisodeSpec("eval", 0, k, steps=10 + k, success=k % 2 == 0, epsilon=0.0, arena_seed=k,
+                                  shift=shift)
+             for shift in ("", "dim_light", "latency") for k in range(4)]
+    specs[5] = bagtools.EpisodeSpec("eval", 0, 1, steps=30, success=True, epsilon=0.0, arena_seed=1,
+                                    shift="dim_light")
+    run = bagtools.write_run(tmp_path / "shifts", specs)
+    summary, lines = report.build(run.folder, tmp_path / "out", report.ReportConfig(episodes_per_part=4))
+    rows = summary["table2"]
+    assert [(r["mode"], r["shift"], r["episodes"], r["successes"]) for r in rows] == [
+        ("eval", "", 4, 2), ("eval", "dim_light", 4, 3), ("eval", "latency", 4, 2)]
+    assert rows[1]["avg_steps"] == (10 + 30 + 12 + 13) / 4
+    table = "\n".join(lines)
+    assert "Shift" in table and "nominal" in table and "dim_light" in table

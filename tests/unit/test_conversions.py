@@ -12,7 +12,8 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray
 
 from sar_msgs_py import epuck
-from sar_msgs_py.conversions import MessageError, array_to_image, image_to_array, pose_to_xy_yaw, \
+from sar_msgs_py.conversions import MessageError, array_to_image, compressed_image_to_array, image_to_array, \
+    pose_to_xy_yaw, \
     seconds_to_time, time_to_nanoseconds, twist_to_wheel_speeds, wheel_array_to_speeds, \
     wheel_speeds_to_twist, yaw_to_quaternion
 from sar_msgs_py.epuck import MAX_WHEEL_SPEED, WheelSpeeds, clip_wheel_speeds, twist_to_wheels, wheels_to_twist
@@ -42,7 +43,7 @@ def test_image_round_trip_is_exact() -> None:
     assert msg.header.frame_id == "camera_optical_frame"
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 500_000_000)
     assert len(msg.data) == 39 * 52 * 3
-    back = image_to_array(msg, expected_shape=(39, 52))
+    back = image_to_array(msg)
     assert back.dtype == np.uint8 and back.shape == (39, 52, 3)
     np.testing.assert_array_equal(back, pixels)
     # The result is a copy the caller owns: writing to it changes neither the message nor the source.
@@ -77,18 +78,39 @@ def test_image_with_row_padding_is_unpadded() -> None:
     np.testing.assert_array_equal(image_to_array(msg), pixels)
 
 
-@pytest.mark.parametrize("encoding", ["bgr8", "rgba8", "mono8", ""])
-def test_image_rejects_wrong_encoding(encoding: str) -> None:
+@pytest.mark.parametrize("encoding", ["bgr8", "rgba8", "bgra8"])
+def test_image_in_another_colour_encoding_gives_the_same_pixels(encoding: str) -> None:
+    pixels = _pixels(48, 64)  # any size: the agent resizes (sar_msgs_py.images.fit)
+    order = pixels[:, :, ::-1] if encoding.startswith("bgr") else pixels
+    if encoding.endswith("a8"):
+        order = np.concatenate((order, np.zeros((48, 64, 1), np.uint8)), axis=2)
+    msg = Image(height=48, width=64, encoding=encoding, step=64 * order.shape[2], data=order.tobytes())
+    np.testing.assert_array_equal(image_to_array(msg), pixels)
+
+
+@pytest.mark.parametrize("encoding", ["16UC1", "bayer_rggb8", ""])
+def test_image_rejects_an_unknown_encoding(encoding: str) -> None:
     msg = array_to_image(_pixels(), STAMP, "f")
     msg.encoding = encoding
-    with pytest.raises(MessageError, match=f"encoding is '{encoding}', expected 'rgb8'"):
+    with pytest.raises(MessageError, match=f"unsupported image encoding '{encoding}'"):
         image_to_array(msg)
 
 
-def test_image_rejects_wrong_size() -> None:
-    msg = array_to_image(_pixels(48, 64), STAMP, "f")
-    with pytest.raises(MessageError, match="image is 64x48, expected 52x39"):
-        image_to_array(msg, expected_shape=(39, 52))
+def test_compressed_image_is_decoded_and_an_empty_one_refused() -> None:
+    import io
+
+    from PIL import Image as PilImage
+    from sensor_msgs.msg import CompressedImage
+
+    pixels = _pixels(12, 16)
+    buffer = io.BytesIO()
+    PilImage.fromarray(pixels).save(buffer, format="PNG")
+    msg = CompressedImage(format="png", data=buffer.getvalue())
+    np.testing.assert_array_equal(compressed_image_to_array(msg), pixels)
+    with pytest.raises(MessageError, match="no data"):
+        compressed_image_to_array(CompressedImage(format="jpeg"))
+    with pytest.raises(MessageError, match="cannot be decoded.*format 'jpeg'"):
+        compressed_image_to_array(CompressedImage(format="jpeg", data=b"nonsense"))
 
 
 def test_image_rejects_empty_image() -> None:
@@ -103,13 +125,19 @@ def test_image_rejects_short_step() -> None:
         image_to_array(msg)
 
 
-@pytest.mark.parametrize("delta", [-1, 1, -156, 3])
-def test_image_rejects_wrong_data_length(delta: int) -> None:
+@pytest.mark.parametrize("delta", [-1, -156])
+def test_image_rejects_short_data(delta: int) -> None:
     msg = array_to_image(_pixels(), STAMP, "f")
     data = bytes(msg.data)
-    msg.data = data[:delta] if delta < 0 else data + bytes(delta)
+    msg.data = data[:delta]
     with pytest.raises(MessageError, match=f"has {len(data) + delta} bytes, expected step\\*height = {len(data)}"):
         image_to_array(msg)
+
+
+def test_image_with_trailing_bytes_uses_its_rows() -> None:
+    msg = array_to_image(_pixels(), STAMP, "f")
+    msg.data = bytes(msg.data) + bytes(3)
+    np.testing.assert_array_equal(image_to_array(msg), _pixels())
 
 
 # --- kinematics --------------------------------------------------------------------------------

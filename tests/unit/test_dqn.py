@@ -97,6 +97,10 @@ def test_presets_match_their_definitions() -> None:
         nostall, preset="strong_validated", validation_episodes=20, validation_from_part=4)
     assert (paper.step_cost, strong.step_cost, paper.stall_penalty, strong.stall_penalty) == (0.0, 0.0, 0.0, 2.0)
     assert "strong_stall" not in PRESETS  # it became `strong`: one name per config
+    assert make_config("strong_dr") == dataclasses.replace(strong, preset="strong_dr", randomization="train")
+    assert strong.randomization == paper.randomization == ""
+    with pytest.raises(ValueError, match="randomization must be '' or one of off, train, got 'heavy'"):
+        make_config("strong", randomization="heavy")
 
 
 def test_earlier_variants_keep_the_configs_they_were_measured_with() -> None:

@@ -268,7 +268,8 @@ def test_eval_defaults_to_400_steps_and_offset_seed(trained: dict[str, Any], tmp
         records = Runner(env, run, tiny_dqn(), log=lambda _line: None).execute()
     finally:
         env.close()
-    assert env.options_seen == [{"arena_seed": 5 + EVAL_SEED_OFFSET, "arena_index": 0, "max_steps": 400}]
+    assert env.options_seen == [{"arena_seed": 5 + EVAL_SEED_OFFSET, "arena_index": 0, "max_steps": 400,
+                                 "randomization": "", "shift": ""}]
     assert records[0].arena_seed == 5 + EVAL_SEED_OFFSET
     assert json.loads((tmp_path / "eval_1_summary.json").read_text())["step_limit"] == 400
 
@@ -441,3 +442,36 @@ def test_stacked_preset_trains_and_evaluates_on_directenv(tmp_path: Path) -> Non
            config, log=lambda _line: None).execute()
     assert Runner(DirectEnv(), RunConfig(mode="eval", eval_episodes=1, max_steps=10, output_dir=tmp_path),
                   config, log=lambda _line: None).execute()[0].steps == 10
+
+
+# --- shifts and randomization -------------------------------------------------------------------
+def test_a_shifted_evaluation_is_named_logged_and_summarized_by_its_shift(trained: dict[str, Any],
+                                                                          tmp_path: Path) -> None:
+    env = SpyEnv(cap=3)
+    run = RunConfig(mode="eval", eval_episodes=2, output_dir=tmp_path, checkpoint=trained["out"] / CHECKPOINT_NAME,
+                    shift="dim_light")
+    assert run.run_stem == "eval_2_dim_light"
+    try:
+        records = Runner(env, run, tiny_dqn(), log=lambda _line: None).execute()
+    finally:
+        env.close()
+    assert [o["shift"] for o in env.options_seen] == ["dim_light", "dim_light"]
+    assert [r.shift for r in records] == ["dim_light", "dim_light"]
+    with (tmp_path / "eval_2_dim_light.csv").open() as handle:
+        assert [row["shift"] for row in csv.DictReader(handle)] == ["dim_light", "dim_light"]
+    assert json.loads((tmp_path / "eval_2_dim_light_summary.json").read_text())["shift"] == "dim_light"
+
+
+def test_training_episodes_take_the_presets_randomization_and_never_a_shift(tmp_path: Path) -> None:
+    env = SpyEnv(cap=3)
+    try:
+        Runner(env, train_run(tmp_path, episodes=2), tiny_dqn("strong_dr"), log=lambda _line: None).execute()
+    finally:
+        env.close()
+    assert [(o["randomization"], o["shift"]) for o in env.options_seen] == [("train", ""), ("train", "")]
+
+
+@pytest.mark.parametrize("mode, shift", [("train", "dim_light"), ("eval", "fog")])
+def test_a_shift_only_goes_with_evaluation_and_must_exist(mode: str, shift: str) -> None:
+    with pytest.raises(ValueError, match="shift must be"):
+        RunConfig(mode=mode, shift=shift)

@@ -38,9 +38,14 @@ from matplotlib.patches import Circle, Rectangle  # noqa: E402
 from matplotlib.transforms import Affine2D  # noqa: E402
 
 from sar_msgs_py import names  # noqa: E402
+from sar_msgs_py.images import ImageDecodeError, decode, decode_compressed  # noqa: E402
 
 from .common import BagError, topic_matches  # noqa: E402
-from .reader import BagMessage, ReadReport, read_messages  # noqa: E402
+from .reader import BagMessage, ReadReport, bag_topics, read_messages  # noqa: E402
+
+# Camera and pose topics are found by type, so a robot's own names (/camera/image_color) are read too.
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+ODOM_TYPES = ("nav_msgs/msg/Odometry",)
 
 FIGURES = ("finishing_steps", "epsilon", "trajectories", "camera_strip")
 _CUBE, _SPHERE, _CYLINDER = 1, 2, 3
@@ -76,10 +81,12 @@ class Episode:
     odom_count: int = 0
     image_count: int = 0
     step_count: int = 0  # agent/step records in the range
+    shift: str = ""  # the evaluation shift it ran under ('' = none)
 
     def label(self) -> str:
         result = "success" if self.success else "failed"
-        return f"{self.mode} ep {self.episode} ({result}, {self.steps} steps)"
+        shift = f" {self.shift}" if self.shift else ""
+        return f"{self.mode}{shift} ep {self.episode} ({result}, {self.steps} steps)"
 
 
 @dataclass(frozen=True)
@@ -105,6 +112,8 @@ class RunData:
     image_times: list[int] = field(default_factory=list)
     step_times: list[int] = field(default_factory=list)
     bad_records: int = 0
+    image_topics: tuple[str, ...] = ()
+    odom_topics: tuple[str, ...] = ()
 
 
 # -- pass 1: records, arenas, message times ---------------------------------------------------
@@ -133,7 +142,7 @@ def _episode(values: dict[str, str], msg: Any, log_time: int) -> Episode:
         epsilon=_num(values, "epsilon", float), ret=_num(values, "return", float),
         loss=_num(values, "loss", float), arena_seed=_num(values, "arena_seed", int),
         arena_index=_num(values, "arena_index", int), stamp_ns=stamp, end_ns=log_time,
-        start_ns=-1,
+        start_ns=-1, shift=values.get("shift", ""),
     )
 
 
@@ -154,9 +163,20 @@ def _apply_markers(state: dict[tuple[str, int], Shape], msg: Any) -> None:
                                         float(m.scale.y), _yaw(m.pose.orientation))
 
 
+def _topics_of_type(path: str | Path, types: tuple[str, ...], default: str) -> tuple[str, ...]:
+    """The bag's topics of one of ``types`` (a robot's own names), else those named ``default``."""
+    try:
+        topics = bag_topics(path)
+    except BagError:
+        topics = {}
+    by_type = tuple(name for name, info in topics.items() if info.type_name in types)
+    return by_type or tuple(name for name in topics if topic_matches(name, default)) or (default,)
+
+
 def collect(path: str | Path, report: ReadReport) -> RunData:
     """First pass over the whole bag: decode only agent/episode and arena_markers."""
-    data = RunData()
+    data = RunData(image_topics=_topics_of_type(path, IMAGE_TYPES, names.TOPIC_IMAGE),
+                   odom_topics=_topics_of_type(path, ODOM_TYPES, names.TOPIC_ODOM))
     markers: dict[tuple[str, int], Shape] = {}
     for message in read_messages(path, report=report):
         _collect_one(data, markers, message)
@@ -165,9 +185,9 @@ def collect(path: str | Path, report: ReadReport) -> RunData:
 
 
 def _collect_one(data: RunData, markers: dict[tuple[str, int], Shape], m: BagMessage) -> None:
-    if topic_matches(m.topic, names.TOPIC_ODOM):
+    if any(topic_matches(m.topic, t) for t in data.odom_topics):
         data.odom_times.append(m.log_time_ns)
-    elif topic_matches(m.topic, names.TOPIC_IMAGE):
+    elif any(topic_matches(m.topic, t) for t in data.image_topics):
         data.image_times.append(m.log_time_ns)
     elif topic_matches(m.topic, names.TOPIC_AGENT_STEP):
         data.step_times.append(m.log_time_ns)
@@ -264,10 +284,15 @@ def table1(episodes: Sequence[Episode], per_part: int) -> list[dict[str, Any]]:
 
 
 def table2(episodes: Sequence[Episode]) -> list[dict[str, Any]]:
-    """One row per non-training mode ("eval" first, then "random", then any other)."""
-    modes = sorted({e.mode for e in episodes if e.mode != "train"},
-                   key=lambda m: ({"eval": 0, "random": 1}.get(m, 2), m))
-    return [{"mode": m, **_stats([e for e in episodes if e.mode == m])} for m in modes]
+    """One row per non-training mode and shift ("eval" first, then "random", then any other;
+    nominal before the shifts, in the order the run met them)."""
+    order: dict[str, int] = {}
+    for e in episodes:
+        order.setdefault(e.shift, len(order) if e.shift else -1)
+    keys = sorted({(e.mode, e.shift) for e in episodes if e.mode != "train"},
+                  key=lambda k: ({"eval": 0, "random": 1}.get(k[0], 2), k[0], order[k[1]]))
+    return [{"mode": m, "shift": shift, **_stats([e for e in episodes if (e.mode, e.shift) == (m, shift)])}
+            for m, shift in keys]
 
 
 def _fmt(value: Any, pct: bool = False) -> str:
@@ -285,10 +310,11 @@ def table_lines(rows1: Sequence[dict[str, Any]], rows2: Sequence[dict[str, Any]]
     head1 = ["Part", "Episodes", "Success rate", "Min steps"]
     body1 = [[f"{r['part']} ({r['first_episode']}-{r['last_episode']})", _fmt(r["episodes"]),
               _fmt(r["success_rate"], True), _fmt(r["min_steps"])] for r in rows1]
-    head2 = ["Mode", "Episodes", "Average steps", "Avg steps (successes)", "Success rate",
-             "Min steps"]
-    body2 = [[r["mode"], _fmt(r["episodes"]), _fmt(r["avg_steps"]),
-              _fmt(r["avg_steps_successes"]), _fmt(r["success_rate"], True),
+    shifted = any(r.get("shift") for r in rows2)
+    head2 = ["Mode", *(["Shift"] if shifted else []), "Episodes", "Average steps", "Avg steps (successes)",
+             "Success rate", "Min steps"]
+    body2 = [[r["mode"], *([r.get("shift") or "nominal"] if shifted else []), _fmt(r["episodes"]),
+              _fmt(r["avg_steps"]), _fmt(r["avg_steps_successes"]), _fmt(r["success_rate"], True),
               _fmt(r["min_steps"])] for r in rows2]
     title1 = f"Table 1. Training, per part of {per_part} episodes"
     title2 = "Table 2. Evaluation (average over all episodes; min over successes)"
@@ -373,9 +399,9 @@ def _draw_arena(ax: Any, shapes: Iterable[Shape]) -> None:
         ax.add_patch(rect)
 
 
-def _odom_xy(path: str | Path, start: int, end: int) -> np.ndarray:
+def _odom_xy(path: str | Path, topics: Sequence[str], start: int, end: int) -> np.ndarray:
     points = []
-    for m in read_messages(path, topics=[names.TOPIC_ODOM], start_ns=start + 1, end_ns=end + 1):
+    for m in read_messages(path, topics=list(topics), start_ns=start + 1, end_ns=end + 1):
         p = m.decode().pose.pose.position
         points.append((float(p.x), float(p.y)))
     return np.array(points, dtype=float).reshape(-1, 2)
@@ -404,7 +430,7 @@ def plot_trajectories(path: str | Path, data: RunData, count: int, out: Path) ->
     fig, axes = plt.subplots(1, len(windows), figsize=(3.6 * len(windows), 3.8), squeeze=False)
     for ax, (start, end, title) in zip(axes[0], windows):
         _draw_arena(ax, _arena_at(data.arenas, end))
-        xy = _odom_xy(path, start, end)
+        xy = _odom_xy(path, data.odom_topics, start, end)
         ax.plot(xy[:, 0], xy[:, 1], color="tab:blue", linewidth=1.2, zorder=3)
         ax.plot(*xy[0], "o", color="tab:green", markersize=5, zorder=4)
         ax.plot(*xy[-1], "s", color="tab:blue", markersize=4, zorder=4)
@@ -415,16 +441,13 @@ def plot_trajectories(path: str | Path, data: RunData, count: int, out: Path) ->
 
 
 def _frame(msg: Any) -> np.ndarray | None:
-    """An rgb uint8 array from a sensor_msgs/Image (rgb8, bgr8, rgba8, bgra8, mono8)."""
-    channels = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1}.get(msg.encoding)
-    if channels is None:
+    """An RGB uint8 array from a sensor_msgs/Image (any encoding the agent takes) or CompressedImage."""
+    try:
+        if hasattr(msg, "encoding"):
+            return decode(msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.data)
+        return decode_compressed(msg.data)
+    except ImageDecodeError:
         return None
-    raw = np.frombuffer(bytes(msg.data), np.uint8)
-    rows = raw[: msg.height * msg.step].reshape(msg.height, msg.step)
-    img = rows[:, : msg.width * channels].reshape(msg.height, msg.width, channels)
-    if msg.encoding.startswith("bgr"):
-        img = img[..., [2, 1, 0]]
-    return np.repeat(img, 3, axis=2) if channels == 1 else img[..., :3]
 
 
 def pick_strip_episode(episodes: Sequence[Episode]) -> Episode | None:
@@ -446,7 +469,7 @@ def plot_camera_strip(path: str | Path, data: RunData, frames: int, out: Path) -
                              bisect.bisect_right(data.image_times, end)]
     wanted = {times[int(i)] for i in np.linspace(0, len(times) - 1, min(frames, len(times)))}
     images: list[tuple[int, np.ndarray]] = []
-    for m in read_messages(path, topics=[names.TOPIC_IMAGE], start_ns=start + 1, end_ns=end + 1):
+    for m in read_messages(path, topics=list(data.image_topics), start_ns=start + 1, end_ns=end + 1):
         if m.log_time_ns in wanted and (img := _frame(m.decode())) is not None:
             images.append((m.log_time_ns, img))
             wanted.discard(m.log_time_ns)
