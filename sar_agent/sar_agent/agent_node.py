@@ -33,7 +33,19 @@ from sar_msgs_py.conversions import seconds_to_time
 from sar_msgs_py.interrupts import InterruptOnce
 from sar_sim.randomization import SHIFTS
 
-ALL_SHIFTS = "all"  # -p shift:=all: the nominal evaluation, then one per shift of the suite
+ALL_SHIFTS, NOMINAL = "all", "nominal"
+
+
+def shift_list(value: str) -> list[str]:
+    """-p shift: '' (nominal), a shift, a comma-separated list (``nominal`` for the unshifted
+    evaluation), or ``all``: nominal, then every shift of the suite. One evaluation each, in order."""
+    names = ["", *SHIFTS] if value == ALL_SHIFTS else [v.strip() for v in value.split(",")]
+    names = ["" if name == NOMINAL else name for name in names]
+    unknown = [name for name in names if name and name not in SHIFTS]
+    if unknown or len(set(names)) != len(names):
+        raise ValueError(f"shift must be '', {ALL_SHIFTS}, or a list of distinct shifts of {', '.join(SHIFTS)} "
+                         f"(and {NOMINAL}), got '{value}'")
+    return names
 STATUS_PERIOD_SEC = 1.0
 
 
@@ -115,8 +127,10 @@ class AgentNode(Node):
                                   **_int(-1, 2**31 - 1))
         eval_epsilon = self._declare("eval_epsilon", d.eval_epsilon, "exploration in evaluation",
                                      **_float(0.0, 1.0))
-        shift = str(self._declare("shift", "", "eval: the simulator's shift (" + " | ".join(SHIFTS) + "), or "
-                                  f"'{ALL_SHIFTS}': nominal then every shift; '' = nominal"))
+        shift = str(self._declare("shift", "", "eval: the simulator's shift (" + " | ".join(SHIFTS) + "), a comma-"
+                                  f"separated list of them and '{NOMINAL}', or '{ALL_SHIFTS}' (nominal, then "
+                                  "every shift): one evaluation each; '' = nominal"))
+        shifts = shift_list(shift)
         self.reach_distance = float(self._declare("reach_distance", TaskConfig().reach_distance,
                                                   "m, success radius", **_float(0.05, 1.0)))
         learner_overrides = {name: value for name, unset, description, value_range in LEARNER_OVERRIDES
@@ -165,9 +179,8 @@ class AgentNode(Node):
         run = RunConfig(mode=str(mode), episodes=int(episodes), episodes_per_part=int(per_part_),
                         eval_episodes=int(eval_episodes), max_steps=int(max_steps), seed=int(seed),
                         eval_seed=int(eval_seed), eval_epsilon=float(eval_epsilon), output_dir=Path(output_dir),
-                        checkpoint=Path(checkpoint) if checkpoint else None,
-                        shift="" if shift == ALL_SHIFTS else shift)
-        runs = [run, *(replace(run, shift=name) for name in SHIFTS)] if shift == ALL_SHIFTS else [run]
+                        checkpoint=Path(checkpoint) if checkpoint else None, shift=shifts[0])
+        runs = [replace(run, shift=name) for name in shifts]
         env = RosEnvConfig(image_width=int(width), image_height=int(height), mode=str(control_mode),
                            control_period=float(control_period), observation_timeout=float(timeout),
                            observation_poll_period=float(poll), reset_mode=str(reset_mode),
@@ -180,8 +193,8 @@ class AgentNode(Node):
                                      # The paper decays epsilon over the first half of each part.
                                      "epsilon_decay_episodes": int(per_part_) // 2,
                                      **learner_overrides}
-        # One bag for the whole invocation; with shift:=all its episodes say which shift they ran.
-        stem = run.run_stem + ("_shifts" if shift == ALL_SHIFTS else "")
+        # One bag for the whole invocation; with several shifts its episodes say which they ran.
+        stem = replace(run, shift="").run_stem + "_shifts" if len(runs) > 1 else run.run_stem
         self.bag_folder = Path(bag_dir) if bag_dir else Path("bags") / run.output_dir.name / stem
         return runs, env, overrides
 

@@ -86,3 +86,15 @@ def test_the_camera_check_reports_field_of_view_and_aspect() -> None:
     (line,) = wide.warnings()
     assert "aspect 1.778" in line and "cropped centrally to 1.333" in line
     assert check_camera(CameraInfo(width=640, height=480), trained) is None  # no intrinsics: nothing to check
+
+
+def test_shift_lists_name_one_evaluation_each() -> None:
+    from sar_agent.agent_node import shift_list
+    from sar_sim.randomization import SHIFTS
+
+    assert shift_list("") == [""] and shift_list("hires") == ["hires"]
+    assert shift_list("all") == ["", *SHIFTS]
+    assert shift_list("nominal, grey_walls,latency") == ["", "grey_walls", "latency"]
+    for bad in ("fog", "hires,hires", "nominal,,latency"):
+        with pytest.raises(ValueError, match="shift must be"):
+            shift_list(bad)
