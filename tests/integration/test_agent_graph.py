@@ -174,9 +174,12 @@ def test_ros_env_passes_check_env_and_matches_direct_env(tmp_path: Path) -> None
                 assert ros_info["victim"] == pytest.approx(info["victim"], abs=1e-12)
                 assert ros_info["distance"] == pytest.approx(info["distance"], abs=1e-12)
                 assert env.stamp_ns > 0
-            # Wheel speeds sent as they are: every step is the same bytes as in-process.
-            for seed, index in ARENAS[:2]:
-                options = {"arena_seed": seed, "arena_index": index}
+            # Wheel speeds sent as they are: every step is the same bytes as in-process, nominal,
+            # randomized (the arena's appearance and its per-frame and per-command draws) and shifted;
+            # then nominal again (the env tells the simulator when its randomization and shift end).
+            appearances = [{}, {"randomization": "train"}, {"shift": "latency"}, {}]
+            for (seed, index), appearance in zip(ARENAS[:2] * 2, appearances):
+                options = {"arena_seed": seed, "arena_index": index, **appearance}
                 exact.reset(options=options)
                 direct.reset(options=options)
                 for step, action in enumerate(ACTIONS):
