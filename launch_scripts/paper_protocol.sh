@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# The paper's full protocol for one preset: train 400 episodes (8 parts of 50), then evaluate
-# 40 and 100 held-out arenas (the last weights, and best.pt when the preset validates), plus the
-# random agent on 40; every step through the ROS graph.
-#   launch_scripts/paper_protocol.sh paper runs/paper      # or: strong runs/strong
+# The paper's full protocol for one preset (or registered experiment): train 400 episodes (8 parts
+# of 50), then evaluate 40 and 100 held-out arenas (the last weights, and best.pt when the
+# configuration validates), plus the random agent on 40; every step through the ROS graph.
+#   launch_scripts/paper_protocol.sh paper runs/paper      # or: strong runs/strong, strong_dr runs/strong_dr
 #   launch_scripts/paper_protocol.sh strong runs/strong_seed1 -p seed:=1   # extra -p: training only
+#   launch_scripts/paper_protocol.sh strong_nostall runs/strong_nostall    # launch_scripts/experiments/*.yaml
 # Evaluation always uses the default held-out arenas (eval_seed 1000000), whatever the training seed.
 # Environment, for seed sweeps and tests (defaults = the protocol):
 #   SAR_EVAL_SIZES="40 100"   the evaluations, in episodes each
@@ -11,20 +12,25 @@
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-usage="usage: paper_protocol.sh PRESET OUTPUT_DIR [-p NAME:=VALUE ...]"
+usage="usage: paper_protocol.sh PRESET|EXPERIMENT OUTPUT_DIR [-p NAME:=VALUE ...]"
 preset="${1:?$usage}"; out="${2:?$usage}"; shift 2
+if [ -f "$here/experiments/$preset.yaml" ]; then
+  learner="experiment:=$here/experiments/$preset.yaml"
+else
+  learner="preset:=$preset"
+fi
 eval_sizes="${SAR_EVAL_SIZES:-40 100}"
 random_episodes="${SAR_RANDOM_EPISODES:-40}"
 py="$here/../.venv/bin/python"
 start=$(date +%s)
-"$py" "$here/sar_launch.py" train --output-dir "$out" -p preset:="$preset" -p episodes:=400 "$@"
+"$py" "$here/sar_launch.py" train --output-dir "$out" -p "$learner" -p episodes:=400 "$@"
 echo "training wall time: $(( $(date +%s) - start )) s" | tee "$out/train_wall_time.txt"
 for episodes in $eval_sizes; do
-  "$py" "$here/sar_launch.py" eval --output-dir "$out" -p preset:="$preset" -p eval_episodes:="$episodes"
+  "$py" "$here/sar_launch.py" eval --output-dir "$out" -p "$learner" -p eval_episodes:="$episodes"
 done
 if [ -f "$out/best.pt" ]; then  # the run validated (e.g. preset strong_validated): its best weights too
   for episodes in $eval_sizes; do
-    "$py" "$here/sar_launch.py" eval --output-dir "$out" -p preset:="$preset" -p eval_episodes:="$episodes" \
+    "$py" "$here/sar_launch.py" eval --output-dir "$out" -p "$learner" -p eval_episodes:="$episodes" \
       -p checkpoint:="$out/best.pt"
   done
 fi

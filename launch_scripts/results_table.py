@@ -1,136 +1,170 @@
 #!/usr/bin/env python3
-"""The README's results table from the JSON summaries the agent writes, next to the paper's.
+"""Results tables from the JSON summaries the agent writes (README and docs/results.md are made of them).
 
-    .venv/bin/python launch_scripts/results_table.py runs/paper runs/strong
+    .venv/bin/python launch_scripts/results_table.py runs/paper runs/paper_seed{1,2} runs/strong runs/strong_seed{1,2}
+    .venv/bin/python launch_scripts/results_table.py --shifts runs/strong runs/strong_dr ...   # the shift suite
+    .venv/bin/python launch_scripts/results_table.py --runs runs/strong ...                  # every evaluation of every run
 
-Rows are named after the run folder (by convention the preset's name; a folder kept from an earlier
-definition of a preset carries the name that preset has now, e.g. runs/strong_single). Runs that
-differ only by a `_seedN` suffix are one configuration: a second table gives, for each one with
-two or more seeds, the mean over seeds (greedy, 40 held-out arenas) and the pooled 100-arena rate.
+A configuration is a run folder's name without its `_seedN` suffix (runs/strong_seed1 is `strong`,
+seed 1). The headline table gives, per configuration, the default seed's greedy evaluation on the
+40 held-out arenas, the mean over its seeds (40 arenas) and the pooled rate over the 100, and the
+default seed's training wall time through ROS (``train_wall_time.txt`` of paper_protocol.sh).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import re
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-PAPER = ("Abdeh et al. 2021 (Webots, i5-3230M)", "56%", "242.44", "21", "21 h 7 min")
-PAPER_RANDOM = ("Abdeh et al. 2021, random agent", "0%", "400 (limit)", "400 (limit)", "-")
-# The paper's Table 1: success rate and minimum steps per training part.
-PAPER_TABLE1 = ((24, 42), (40, 38), (46, 65), (52, 45), (60, 50), (50, 68), (64, 65), (46, 59))
+from sar_agent.tables import PAPER_TABLE2, PAPER_TRAINING_TIME, markdown, number, rate, table1_cells
+from sar_sim.randomization import SHIFTS
 
 
-def load(path: Path) -> dict | None:
+def load(path: Path) -> dict[str, Any] | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
-def percent(rate: float) -> str:
-    return f"{100 * rate:.1f}".removesuffix(".0")
+def successes(table2: dict[str, Any]) -> int:
+    """Summaries before `successes` was a field hold only the rate: over 40 or 100 episodes exact."""
+    return int(table2["successes"]) if "successes" in table2 else round(table2["success_rate"] * table2["episodes"])
 
 
-def row(name: str, table2: dict, wall: str) -> tuple[str, ...]:
-    minimum = table2["minimum_steps"]
-    # One decimal where it takes one: 17 of 40 is 42.5 %, which a whole percent would show as 42.
-    return (name, f"{percent(table2['success_rate'])}%", f"{table2['average_steps']:.2f}",
-            "-" if minimum is None or (isinstance(minimum, float) and math.isnan(minimum)) else f"{minimum:.0f}",
-            wall)
+@dataclass
+class Run:
+    folder: Path
+    configuration: str
+    seed: int
+    evaluations: dict[str, dict[str, Any]] = field(default_factory=dict)  # stem (eval_40, eval_40_hires) -> table2
+    training: dict[str, Any] | None = None
+    wall_seconds: float | None = None
+
+    @classmethod
+    def read(cls, folder: Path) -> Run:
+        match = re.fullmatch(r"(.*?)(?:_seed(\d+))?", folder.name)
+        run = cls(folder, match.group(1), int(match.group(2) or 0))
+        for path in sorted(folder.glob("*_summary.json")):
+            summary = json.loads(path.read_text())
+            stem = path.name.removesuffix("_summary.json")
+            if stem == "episodes":
+                run.training = summary
+            else:
+                run.evaluations[stem] = summary["table2"]
+        wall = folder / "train_wall_time.txt"
+        if wall.exists():
+            run.wall_seconds = float(wall.read_text().split(":")[-1].split()[0])
+        return run
 
 
-def configuration(run: Path) -> str:
-    """The run's configuration: its folder name without a `_seedN` suffix."""
-    return re.sub(r"_seed\d+$", "", run.name)
+def group(runs: list[Run]) -> dict[str, list[Run]]:
+    groups: dict[str, list[Run]] = {}
+    for run in sorted(runs, key=lambda r: (r.configuration, r.seed)):
+        groups.setdefault(run.configuration, []).append(run)
+    return groups
 
 
-def seed_table(runs: list[Path]) -> list[str]:
-    """Per configuration with >= 2 evaluated seeds: greedy success over seeds on 40 and 100 arenas.
-
-    The 100-arena rate pools the episodes of all seeds; its standard error is the binomial one of
-    the pooled episodes (the seeds share the same arenas, so it is a lower bound)."""
-    groups: dict[str, list[Path]] = {}
-    for run in runs:
-        groups.setdefault(configuration(run), []).append(run)
-    lines = ["| configuration | seeds | success per seed, 40 arenas | mean success, 40 | mean average steps, 40 "
-             "| pooled success, 100 arenas |", "|---|---|---|---|---|---|"]
-    for name, members in groups.items():
-        on40 = [t for t in (load(m / "eval_40_summary.json") for m in members) if t]
-        if len(on40) < 2:
-            continue
-        rates = [t["table2"]["success_rate"] for t in on40]
-        steps = [t["table2"]["average_steps"] for t in on40]
-        on100 = [t["table2"] for t in (load(m / "eval_100_summary.json") for m in members) if t]
-        pooled = "-"
-        if on100:
-            reached = sum(round(t["success_rate"] * t["episodes"]) for t in on100)
-            total = sum(t["episodes"] for t in on100)
-            rate = reached / total
-            pooled = (f"{reached}/{total} = {percent(rate)} % (SE {100 * math.sqrt(rate * (1 - rate) / total):.1f}, "
-                      f"{len(on100)} seed{'s' if len(on100) > 1 else ''})")
-        lines.append(f"| `{name}` | {len(on40)} | {' / '.join(percent(r) for r in rates)} % | "
-                     f"{percent(sum(rates) / len(rates))} % | {sum(steps) / len(steps):.1f} | {pooled} |")
-    return lines if len(lines) > 2 else []
+def pooled(members: list[Run], stem: str) -> str:
+    tables = [r.evaluations[stem] for r in members if stem in r.evaluations]
+    if not tables:
+        return "-"
+    reached, total = sum(successes(t) for t in tables), sum(t["episodes"] for t in tables)
+    share = reached / total
+    return f"{reached}/{total} = {rate(share)} (SE {100 * math.sqrt(share * (1 - share) / total):.1f})"
 
 
-def minutes(seconds: float) -> str:
-    return f"{seconds / 60:.1f} min"
+def mean_over_seeds(members: list[Run], stem: str) -> tuple[str, str, int]:
+    """(mean success rate, mean average steps, seeds) of one evaluation over a configuration's seeds."""
+    tables = [r.evaluations[stem] for r in members if stem in r.evaluations]
+    if not tables:
+        return "-", "-", 0
+    return (rate(sum(t["success_rate"] for t in tables) / len(tables)),
+            number(sum(t["average_steps"] for t in tables) / len(tables)), len(tables))
 
 
-def main(argv: list[str]) -> int:
-    rows = [PAPER]
+def headline(runs: list[Run]) -> list[str]:
+    head = ["agent", "success, default seed", "average steps, default seed", "mean success over seeds",
+            "mean average steps", "seeds", "pooled success, 100 arenas", "training wall time"]
+    body = [["Abdeh et al. 2021 (Webots), one run", rate(PAPER_TABLE2["success_rate"]),
+             number(PAPER_TABLE2["average_steps"]), "-", "-", "1", "-", PAPER_TRAINING_TIME]]
     random_row = None
-    for run in map(Path, argv):
-        train = load(run / "episodes_summary.json")
-        wall_file = run / "train_wall_time.txt"
-        wall = wall_file.read_text().split(":")[-1].strip() if wall_file.exists() else ""
-        wall = minutes(float(wall.split()[0])) + " (ROS graph)" if wall else (
-            minutes(train["wall_time_s"]) if train else "?")
-        preset = run.name
-        for suffix, policy in (("", "greedy"), ("_best", "greedy, best.pt (validated)"),
-                               ("_eps0.05", "epsilon 0.05")):
-            for episodes in (40, 100):
-                summary = load(run / f"eval_{episodes}{suffix}_summary.json")
-                if summary:
-                    rows.append(row(f"sar `{preset}`, {policy}, {episodes} held-out arenas", summary["table2"],
-                                    wall))
-        summary = load(run / "random_40_summary.json")
-        if summary and random_row is None:
-            random_row = row("sar random agent, 40 held-out arenas", summary["table2"], "-")
-    rows.append(PAPER_RANDOM)
-    if random_row:
-        rows.append(random_row)
-    print("| agent | success rate | average steps | minimum steps | training wall time |")
-    print("|---|---|---|---|---|")
-    for r in rows:
-        print("| " + " | ".join(r) + " |")
-    seeds = seed_table(list(map(Path, argv)))
-    if seeds:
-        print("\nOver seeds (greedy):\n")
-        print("\n".join(seeds))
-    for run in map(Path, argv):
-        train = load(run / "episodes_summary.json")
-        if not train:
-            continue
-        print(f"\nTable 1, `{run.name}` (training, per part of 50 episodes):\n")
-        print("| part | episodes | success rate | minimum steps | paper: success rate | paper: minimum steps |")
-        print("|---|---|---|---|---|---|")
-        for index, part in enumerate(train["table1"]):
-            paper = PAPER_TABLE1[index] if index < len(PAPER_TABLE1) else ("-", "-")
-            minimum = part["minimum_steps"]
-            shown = "-" if isinstance(minimum, float) and math.isnan(minimum) else f"{minimum:.0f}"
-            print(f"| {part['first_episode']}-{part['first_episode'] + 49} | {part['episodes']} | "
-                  f"{part['success_rate']:.0%} | {shown} | {paper[0]}% | {paper[1]} |")
-        if train.get("validation"):
-            print(f"\nValidation, `{run.name}` (greedy, after each part; best.pt = the row marked best):\n")
-            print("| after part | episodes | success rate | average steps | |")
-            print("|---|---|---|---|---|")
-            for entry in train["validation"]:
-                mark = "best" if entry["part"] == train["best_validation_part"] else ""
-                print(f"| {entry['part']} | {entry['episodes']} | {entry['success_rate']:.0%} | "
-                      f"{entry['average_steps']:.2f} | {mark} |")
+    for name, members in group(runs).items():
+        default = next((r for r in members if r.seed == 0), members[0])
+        if "eval_40" in default.evaluations:
+            table = default.evaluations["eval_40"]
+            mean, steps, seeds = mean_over_seeds(members, "eval_40")
+            wall = f"{default.wall_seconds / 60:.1f} min" if default.wall_seconds else "-"
+            body.append([f"sar `{name}`", rate(table["success_rate"]), number(table["average_steps"]), mean, steps,
+                         str(seeds), pooled(members, "eval_100"), wall])
+        if random_row is None and "random_40" in default.evaluations:
+            table = default.evaluations["random_40"]
+            random_row = ["sar random agent", rate(table["success_rate"]), number(table["average_steps"]), "-", "-",
+                          "-", "-", "-"]
+    return markdown(head, body + ([random_row] if random_row else []))
+
+
+def shift_table(runs: list[Run], episodes: int) -> list[str]:
+    """Per configuration: mean greedy success (and average steps) over seeds, nominal and per shift."""
+    conditions = ["", *SHIFTS]
+    head = ["configuration", "seeds", *(c or "nominal" for c in conditions)]
+    body = []
+    for name, members in group(runs).items():
+        cells, seeds = [], 0
+        for condition in conditions:
+            stem = f"eval_{episodes}" + (f"_{condition}" if condition else "")
+            mean, steps, count = mean_over_seeds(members, stem)
+            seeds = max(seeds, count)
+            cells.append("-" if count == 0 else f"{mean} / {steps}" + (f" ({count})" if count != seeds else ""))
+        if seeds:
+            body.append([f"`{name}`", str(seeds), *cells])
+    return markdown(head, body)
+
+
+def run_rows(runs: list[Run]) -> list[str]:
+    head = ["run", "evaluation", "episodes", "success rate", "average steps", "minimum steps"]
+    body = [[f"`{run.folder.name}`", stem, str(table["episodes"]), rate(table["success_rate"]),
+             number(table["average_steps"]), number(table["minimum_steps"], 0)]
+            for run in runs for stem, table in sorted(run.evaluations.items())]
+    return markdown(head, body)
+
+
+def training_tables(runs: list[Run]) -> list[str]:
+    lines = []
+    for run in runs:
+        if run.training:
+            rows = [{**row, "part": row["first_episode"] // 50 + 1, "last_episode": row["first_episode"] + 49,
+                     "minimum_steps": None if row["minimum_steps"] is None or (
+                         isinstance(row["minimum_steps"], float) and math.isnan(row["minimum_steps"]))
+                     else row["minimum_steps"]} for row in run.training["table1"]]
+            lines += [f"Table 1, `{run.folder.name}` (training, per part of 50 episodes):", "",
+                      *markdown(*table1_cells(rows, with_paper=True)), ""]
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("runs", nargs="+", type=Path, help="run folders (runs/<configuration>[_seedN])")
+    parser.add_argument("--shifts", action="store_true", help="the shift suite, on 40 and 100 arenas")
+    parser.add_argument("--runs", dest="per_run", action="store_true", help="every evaluation of every run")
+    parser.add_argument("--table1", action="store_true", help="each run's training table")
+    args = parser.parse_args(argv)
+    runs = [Run.read(folder) for folder in args.runs if folder.is_dir()]
+    if args.shifts:
+        for episodes in (40, 100):
+            print(f"Greedy success / average steps on the {episodes} held-out arenas, mean over seeds:\n")
+            print("\n".join(shift_table(runs, episodes)) + "\n")
+    elif args.per_run:
+        print("\n".join(run_rows(runs)))
+    elif args.table1:
+        print("\n".join(training_tables(runs)))
+    else:
+        print("\n".join(headline(runs)))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(main())

@@ -22,12 +22,13 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from sar_agent.bag import RecordPolicy
-from sar_agent.dqn import PRESETS, make_config
+from sar_agent.presets import PRESETS, learner_config
 from sar_agent.profiles import PROFILE_KEYS, ROBOT_PROFILES, SIM_TIME_PROFILES, profile
 from sar_agent.recording import EpisodeRecorder
 from sar_agent.ros_env import COMMAND_TYPES, RosEnv, RosEnvConfig, publish, recorded_topics
 from sar_agent.task import TaskConfig
-from sar_agent.trainer import EpisodeRecord, Runner, RunConfig, StepRecord, per_part, summarize
+from sar_agent.tables import summarize, table1, table1_cells, table2_cells, text
+from sar_agent.trainer import EpisodeRecord, Runner, RunConfig, StepRecord
 from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import seconds_to_time
 from sar_msgs_py.interrupts import InterruptOnce
@@ -114,6 +115,9 @@ class AgentNode(Node):
         robot = profile(self.robot_profile)
         mode = self._declare("mode", d.mode, "train | eval | random")
         preset = self._declare("preset", "paper", f"learner preset: {' | '.join(PRESETS)}")
+        experiment = str(self._declare("experiment", "", "a registered experiment instead of the preset: a name "
+                                       "in launch_scripts/experiments/ (relative to the working directory) or a "
+                                       "path to its YAML; '' = the preset"))
         episodes = self._declare("episodes", d.episodes, "training episodes", **_int(0, 100_000))
         per_part_ = self._declare("episodes_per_part", d.episodes_per_part, "epsilon restarts every part",
                                   **_int(1, 100_000))
@@ -187,7 +191,8 @@ class AgentNode(Node):
                            wheel_radius=float(wheel_radius), wheel_separation=float(wheel_separation),
                            sync=str(sync), pose_max_age=float(pose_max_age), trained_horizontal_fov=float(fov),
                            **topics)
-        overrides: dict[str, Any] = {"preset": str(preset), "seed": int(seed),
+        overrides: dict[str, Any] = {"preset": str(preset), **({"experiment": experiment} if experiment else {}),
+                                     "seed": int(seed),
                                      "image_shape": (int(height), int(width), 3),
                                      "episodes_per_part": int(per_part_),
                                      # The paper decays epsilon over the first half of each part.
@@ -245,23 +250,22 @@ class AgentNode(Node):
 
 
 def report(runner: Runner, log: Any) -> None:
-    """The paper's tables for what this run did."""
+    """The paper's tables for what this run did (sar_agent.tables, as bag_report prints them)."""
     records = runner.records
     if runner.run.mode == "train":
-        log("Table 1 (training): part | episodes | success rate | minimum steps")
-        for row in per_part(records, runner.run.episodes_per_part):
-            log(f"  {row['part'] + 1} | {row['episodes']} | {row['success_rate']:.0%} | {row['minimum_steps']}")
+        log(f"Table 1 (training, per part of {runner.run.episodes_per_part} episodes):")
+        for line in text(*table1_cells(table1(records, runner.run.episodes_per_part), with_paper=True)):
+            log("  " + line)
         if runner.validations:
-            log("Validation (greedy, held-out validation arenas): part | episodes | success rate | average steps")
-            for entry in runner.validations:
-                log(f"  {entry['part']} | {entry['episodes']} | {entry['success_rate']:.0%} | "
-                    f"{entry['average_steps']:.2f}")
+            log("Validation (greedy, held-out validation arenas), after each part:")
+            head, body = table2_cells([{**entry, "mode": f"after part {entry['part']}"}
+                                       for entry in runner.validations])
+            for line in text(head, body):
+                log("  " + line)
             log(f"best.pt holds the weights of part {runner.best_validation['part']}")
-    summary = summarize(records)
     label = runner.run.mode + (f", shift {runner.run.shift}" if runner.run.shift else "")
-    log(f"Table 2 ({label}): episodes {summary['episodes']} | average steps "
-        f"{summary['average_steps']:.2f} | success rate {100 * summary['success_rate']:.1f}% | "
-        f"minimum steps {summary['minimum_steps']}")
+    head, (cells,) = table2_cells([{"mode": label, **summarize(records)}])
+    log(f"Table 2 ({label}): " + " | ".join(f"{h} {c}" for h, c in zip(head[1:], cells[1:])))
 
 
 def _console_log(message: str) -> None:
@@ -296,7 +300,7 @@ def _run(interrupts: InterruptOnce) -> int:
         node = AgentNode()
         executor.add_node(node)
         spinner.start()
-        dqn = make_config(**node.overrides)
+        dqn = learner_config(**node.overrides)
         log = node.get_logger().info
         log("learner config:\n" + dqn.describe())
         # interrupts.requested too: a KeyboardInterrupt raised inside a __del__ is swallowed by

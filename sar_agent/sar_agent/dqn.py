@@ -1,9 +1,7 @@
 """Camera-only DQN learner (pure PyTorch/numpy: no ROS, no gymnasium).
 
-Reproduces the modified DQN of Abdeh et al. 2021 (preset ``paper``) and offers a stronger
-variant (preset ``strong``: double DQN, dueling head, 3-step returns, Huber loss, gradient
-clipping, reward scaling, two stacked frames, a learner-side cost for steps that left the robot
-stuck) under the same training protocol and exploration schedule.
+The modified DQN of Abdeh et al. 2021 and the stronger learners built on it, under one training
+protocol and exploration schedule; ``sar_agent.presets`` holds the configurations.
 
 Typical trainer loop (one env step)::
 
@@ -62,8 +60,8 @@ class DQNConfig:
     batch_size: int = 32
     buffer_size: int = 50_000
     learning_starts: int = 1000  # env steps before any gradient update
-    # One gradient step every 4 env steps, as Mnih et al.: a step costs ~10 ms on one core, twice
-    # the simulator's step, and 400 episodes must fit in 30 minutes.
+    # One gradient step every 4 env steps, as Mnih et al.: a gradient step costs several
+    # simulator steps on one core, and the protocol must fit in half an hour through ROS.
     train_frequency: int = 4  # env steps per gradient step
     target_update_interval: int = 1000  # env steps between hard target copies
     double_q: bool
@@ -80,9 +78,9 @@ class DQNConfig:
     # cost the loop is worth -step_cost / (1 - gamma) and any way on beats it. 0 = off (the paper).
     step_cost: float = 0.0
     # A cost, in the task's reward units, subtracted (like step_cost) only from the steps after which
-    # the robot neither moved nor turned (task.stalled, from the poses in odom). Why: half the greedy
-    # failures are one action pushing against a box, often one outside the camera's 48 deg view, and
-    # the progress reward makes that loop worth 0, about what a detour is worth within a 0.9 horizon;
+    # the robot neither moved nor turned (task.stalled, from the poses in odom). Why: most greedy
+    # failures are one action pushing against a box, often one outside the camera's view, and the
+    # progress reward makes that loop worth 0, about what a detour is worth within a 0.9 horizon;
     # with the cost the loop is worth -stall_penalty / (1 - gamma) and the TD targets of the rare
     # stuck states stand out. The env's reward, logs and live state stay eq. 3. 0 = off (the paper).
     stall_penalty: float = 0.0
@@ -107,7 +105,7 @@ class DQNConfig:
     # validation_episodes arenas and the best weights so far are kept as best.pt. Validation takes
     # no random draw, replay write or update, so training follows exactly the run it would without.
     # Why: greedy success of end-of-run weights varies far more than training curves show
-    # (README), so the last weights are a noisy pick among similar candidates.
+    # (docs/results.md), so the last weights are a noisy pick among similar candidates.
     validation_episodes: int = 0  # 0: no validation (the paper's protocol)
     validation_from_part: int = 1
     # What the simulator randomizes in this learner's training episodes: a name of
@@ -204,110 +202,17 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
     return problems
 
 
-# Both presets share the paper's protocol (400 episodes = 8 parts of 50, epsilon 1 -> 0.1
-# over the first 25 episodes of each part, batch 32, 50k buffer, 1000-step warm-up and target
-# period, gamma 0.9); they differ only in the learning algorithm.
-PRESETS: dict[str, dict[str, Any]] = {
-    # The paper's modified DQN: vanilla max-target, MSE, single frame, no clipping.
-    # lr 2.5e-4 with PyTorch's default Adam eps: the usual DQN learning rate (Mnih et al.
-    # used 2.5e-4 with RMSProp); the paper gives no other value we could reproduce.
-    "paper": dict(
-        gamma=0.9,  # the paper gives none; why 0.9 rather than Mnih's 0.99: see below
-        learning_rate=2.5e-4,
-        adam_eps=1e-8,
-        double_q=False,
-        dueling=False,
-        n_step=1,
-        loss="mse",
-        max_grad_norm=None,
-        reward_scale=1.0,
-    ),
-    # Standard DQN fixes for a small sample budget. Same lr as `paper` so a comparison
-    # isolates the algorithmic changes; Adam eps 1.5e-4 as in Rainbow/Dopamine, which
-    # damps the step size of rarely-updated weights; reward_scale 0.1 keeps TD errors
-    # mostly inside Huber's quadratic zone.
-    "strong": dict(
-        gamma=0.9,
-        learning_rate=2.5e-4,
-        adam_eps=1.5e-4,
-        double_q=True,
-        dueling=True,
-        n_step=3,
-        loss="huber",
-        max_grad_norm=10.0,
-        reward_scale=0.1,
-    ),
-}
-# gamma 0.9 (both presets): in a static arena a greedy policy fails by repeating itself (stuck
-# against a box with the same view, or turning left-right in place), earning 0 reward for ever.
-# Such a loop is worth gamma^n of the best action's value (n-step targets), within approximation
-# error of the best at 0.99 (0.97 for n = 3) but clearly below it at 0.9 (0.73), so the learned
-# values tell the loop apart. The distance reward is dense, so a 10-step horizon (~0.6 m of
-# driving) still sees past a detour round a box. Greedy on 40 held-out arenas: `strong` 80 %
-# (125.8 steps, before the stall cost) against 52.5 % at 0.99, `paper` 60 % (225.7 steps) against
-# 28 % (README).
-#
-# Earlier definitions, all at gamma 0.99, kept to reproduce their rows in README's Results.
-_GAMMA_099 = {"gamma": 0.99}
-PRESETS["paper_gamma099"] = {**PRESETS["paper"], **_GAMMA_099}  # `paper` of the first two sessions
-# The learning algorithm of `strong` on fewer frames: a greedy single-frame policy repeats itself
-# when the view does not change (stuck against a box), and motion between frames tells it apart
-# (README, Results: 42.5 % greedy on one frame, 72.5 % on two).
-PRESETS["strong_single"] = {**PRESETS["strong"], **_GAMMA_099, "frame_stack": 1}
-PRESETS["strong_stacked"] = {**PRESETS["strong"], **_GAMMA_099, "frame_stack": 2}
-# Two frames, and learning that overlaps acting and simulating (see DQNConfig.async_update); the
-# variants above keep the synchronous update they were measured with.
-PRESETS["strong"].update(frame_stack=2, async_update=True)
-# Four frames (2 s of motion), as Mnih et al. feed their DQN: trained better (86-92 % per part) but
-# evaluated worse greedily (37.5 % on 40 held-out arenas, README) than two.
-PRESETS["strong_4frames"] = {**PRESETS["strong"], **_GAMMA_099, "frame_stack": 4}
-PRESETS["strong_gamma099"] = {**PRESETS["strong"], **_GAMMA_099}  # `strong` of the second session
-# The strong learner, plus model selection on 20 validation arenas after each of parts 4-8 (README,
-# Results): the same training run as `strong` (validation changes nothing in it), evaluated with the
-# best validated weights instead of the last ones.
-PRESETS["strong_validated"] = {**PRESETS["strong"], "validation_episodes": 20, "validation_from_part": 4}
-# The strong learner on randomly shifted minibatches (DQNConfig.augment_shift): 2 pixels per side is
-# about DrQ's 4 of 84 on this 52x39 camera (one pixel is 0.016 rad of bearing).
-PRESETS["strong_augmented"] = {**PRESETS["strong"], "augment_shift": 2}
-# The strong learner with a cost of 0.5 per step (DQNConfig.step_cost): 0.5 is 8 % of the largest
-# progress reward of one step (6.3: the 6.3 cm of a forward step, times 100), so a loop is worth
-# -5 at gamma 0.9, the reward of 5 cm of progress.
-PRESETS["strong_slack"] = {**PRESETS["strong"], "step_cost": 0.5}
-# The strong learner on 5-step returns instead of 3 (seventh session): data-efficient Rainbow (van
-# Hasselt et al. 2019) found longer multi-step targets the main gain at ~100 k steps, and a loop is
-# then worth 0.9^5 = 0.59 of the best action's value instead of 0.73.
-PRESETS["strong_nstep5"] = {**PRESETS["strong"], "n_step": 5}
-# `strong` up to the eighth session, before it took the stall cost below; the variants above are
-# built on it too, so they keep the configs they were measured with.
-PRESETS["strong_nostall"] = dict(PRESETS["strong"])
-# A cost of 2 for each step that left the robot stuck (DQNConfig.stall_penalty): a third of a free
-# forward step's progress (6.3), so a stuck loop is worth -20 at gamma 0.9, the reward of 20 cm of
-# progress, while a brief bump costs little. Measured as `strong_stall` in the eighth session: 82.1 %
-# greedy on 40 held-out arenas over six seeds (143.1 steps) against 78.1 % without (README, Results).
-PRESETS["strong"]["stall_penalty"] = 2.0
-# `strong` trained on randomized cameras and drive (sar_sim.randomization.RANDOMIZATIONS["train"]): for a
-# camera that is not TinyRenderer's, evaluated on the shift suite (README).
-PRESETS["strong_dr"] = {**PRESETS["strong"], "randomization": "train"}
-
-
-def make_config(preset: str, **overrides: Any) -> DQNConfig:
-    """A preset's config, with individual fields overridden (e.g. seed=3)."""
-    if preset not in PRESETS:
-        raise ValueError(f"unknown preset {preset!r}; valid presets: {', '.join(sorted(PRESETS))}")
-    return _config_from_fields({**PRESETS[preset], **overrides, "preset": preset}, "in the overrides")
-
-
 def saved_config(saved: dict[str, Any]) -> DQNConfig:
     """The config a checkpoint recorded, whatever its preset is called today.
 
     Every field is rebuilt from the checkpoint, never from the preset table: a preset may be renamed
-    or redefined later (`strong` took the stall cost in the ninth session). A field missing from an
-    older checkpoint predates that field, and at its default it changes nothing.
+    or redefined, or become an experiment. A field missing from an older checkpoint predates that
+    field, and at its default it changes nothing.
     """
-    return _config_from_fields(saved, "in the checkpoint (this version does not know them)")
+    return config_from_fields(saved, "in the checkpoint (this version does not know them)")
 
 
-def _config_from_fields(fields: dict[str, Any], where: str) -> DQNConfig:
+def config_from_fields(fields: dict[str, Any], where: str) -> DQNConfig:
     """A DQNConfig from a field dict (a missing field takes its default), refusing names it lacks."""
     names = {f.name for f in dataclasses.fields(DQNConfig)}
     unknown = sorted(set(fields) - names)

@@ -6,7 +6,6 @@ VecEnv), so a trainer can start a step, learn while the world moves, then collec
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 from typing import Any
 
@@ -69,15 +68,7 @@ class DirectEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"]}
 
     def __init__(self, sim_config: SimConfig | None = None, task_config: TaskConfig | None = None,
-                 render_mode: str | None = None, wheel_noise: float = 0.0) -> None:
-        # Each commanded wheel speed is scaled by a factor drawn uniformly from [1 - wheel_noise, 1]
-        # (never up: a speed at the motor limit would be clipped back), from the env's np_random,
-        # which reset(seed=...) seeds. Why: where a greedy policy pushes against a box its outcome
-        # can hinge on a few ulps (README, Limitations); 1e-9 gives physically invisible variants of
-        # one evaluation, to measure that (launch_scripts/eval_noise.py). 0 = exact, no draw.
-        if not (math.isfinite(wheel_noise) and 0.0 <= wheel_noise <= 0.1):
-            raise ValueError(f"wheel_noise must be in [0, 0.1], got {wheel_noise!r}")
-        self.wheel_noise = float(wheel_noise)
+                 render_mode: str | None = None) -> None:
         self.sim_config = sim_config or SimConfig()
         self.task_config = task_config or TaskConfig()
         self.render_mode = render_mode
@@ -113,7 +104,7 @@ class DirectEnv(gym.Env):
     def step_wait(self) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
         if self._pending_action is None or self._tracker is None:
             raise RuntimeError("step_wait() without step_async()")
-        self._world.step(self._perturbed(ACTIONS[self._pending_action].wheels))
+        self._world.step(self.wheel_speeds(self._pending_action))
         self._pending_action = None
         outcome = self._tracker.update(self._robot_xy(), self._world.victim_xy())
         self._last_obs = self._world.render()
@@ -138,11 +129,9 @@ class DirectEnv(gym.Env):
     def close(self) -> None:
         self._world.close()
 
-    def _perturbed(self, wheels: WheelSpeeds) -> WheelSpeeds:
-        if not self.wheel_noise:
-            return wheels
-        left, right = 1.0 - self.wheel_noise * self.np_random.random(2)
-        return WheelSpeeds(wheels.left * float(left), wheels.right * float(right))
+    def wheel_speeds(self, action: int) -> WheelSpeeds:
+        """The wheel speeds an action commands (the action table's; a subclass may perturb them)."""
+        return ACTIONS[action].wheels
 
     def _robot_xy(self) -> tuple[float, float]:
         state = self._world.robot_state()

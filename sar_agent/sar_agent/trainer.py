@@ -22,6 +22,7 @@ from sar_agent.checkpoint import (generator_state, load_checkpoint, remove_inter
                                   set_generator_state)
 from sar_agent.dqn import DQNConfig, DQNLearner, epsilon_at, saved_config
 from sar_agent.replay import ReplayJournal
+from sar_agent.tables import number, rate, summarize, table1
 from sar_agent.task import stalled
 from sar_sim.randomization import SHIFTS
 
@@ -196,24 +197,6 @@ def format_episode(record: EpisodeRecord, total: int, eta_seconds: float) -> str
             f"return {record.episode_return:8.2f} loss {record.loss:8.4f} "
             f"{record.steps_per_second:6.1f} steps/s ETA {eta_seconds / 60:5.1f} min"
             + (" (observation timeout)" if record.timed_out else ""))
-
-
-def summarize(records: list[EpisodeRecord]) -> dict[str, float]:
-    """The paper's Table 2 numbers: average steps, success rate, minimum steps of a success."""
-    if not records:
-        return {"episodes": 0, "average_steps": math.nan, "success_rate": math.nan, "minimum_steps": math.nan}
-    successes = [r.steps for r in records if r.success]
-    return {"episodes": len(records), "average_steps": float(np.mean([r.steps for r in records])),
-            "success_rate": len(successes) / len(records),
-            "minimum_steps": float(min(successes)) if successes else math.nan}
-
-
-def per_part(records: list[EpisodeRecord], episodes_per_part: int) -> list[dict[str, float]]:
-    """The paper's Table 1: per training part, success rate and minimum steps."""
-    parts: dict[int, list[EpisodeRecord]] = {}
-    for record in records:
-        parts.setdefault(record.episode // episodes_per_part, []).append(record)
-    return [{"part": p, "first_episode": p * episodes_per_part, **summarize(rs)} for p, rs in sorted(parts.items())]
 
 
 def write_episode_log(path: Path, records: list[EpisodeRecord]) -> None:
@@ -408,8 +391,8 @@ class Runner:
             self._save_best(entry)
         self._persist(replay_changed=False)
         write_episode_log(self.run.output_dir / "validation.csv", self.validation_records)
-        self.log(f"[validate] part {part}: success {entry['success_rate']:.0%}, average steps "
-                 f"{entry['average_steps']:.2f} over {entry['episodes']} validation arenas; best so far: "
+        self.log(f"[validate] part {part}: success {rate(entry['success_rate'])}, average steps "
+                 f"{number(entry['average_steps'])} over {entry['episodes']} validation arenas; best so far: "
                  f"part {best['part']}")
         return True
 
@@ -475,7 +458,7 @@ class Runner:
                    "arena_seed": self.run.arena_seed, "step_limit": self.run.step_limit, "shift": self.run.shift,
                    "wall_time_s": wall_time, "table2": summarize(self.records)}
         if self.run.mode == TRAIN:
-            summary["table1"] = per_part(self.records, self.run.episodes_per_part)
+            summary["table1"] = table1(self.records, self.run.episodes_per_part)
             if self.validations:
                 summary["validation"] = self.validations
                 summary["best_validation_part"] = self.best_validation["part"]

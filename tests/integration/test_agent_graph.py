@@ -44,7 +44,8 @@ from rosgraph import ros_graph
 from sar_agent.agent_node import LEARNER_OVERRIDES
 from sar_agent.profiles import PROFILE_KEYS
 from sar_agent.checkpoint import load_checkpoint
-from sar_agent.dqn import DQNLearner, make_config
+from sar_agent.dqn import DQNLearner
+from sar_agent.presets import learner_config, make_config
 from sar_agent.envs import DirectEnv
 from sar_agent.replay import ReplayJournal
 from sar_agent.ros_env import RosEnv, RosEnvConfig, publish
@@ -541,7 +542,7 @@ def test_learner_parameters_override_the_preset_only_when_set(tmp_path: Path) ->
                              "-p", "validation_episodes:=0")["overrides"]
     assert {k: given[k] for k in learner_fields} == {"gamma": 0.8, "learning_rate": 0.0001, "train_frequency": 8,
                                                      "learning_starts": 0, "validation_episodes": 0}
-    dqn = make_config(**given)
+    dqn = learner_config(**given)
     assert (dqn.preset, dqn.gamma, dqn.learning_rate, dqn.train_frequency) == ("strong", 0.8, 0.0001, 8)
     assert dqn.double_q  # the rest is the preset's
 

@@ -24,7 +24,8 @@ from robots import EPUCK2_MAX_WHEEL_SPEED, FakeEpuck2, FakeRobot, FakeWebotsEpuc
 from rosgraph import ros_graph
 from sar_agent.bag.reader import bag_topics
 from sar_agent.checkpoint import save_checkpoint
-from sar_agent.dqn import DQNLearner, make_config
+from sar_agent.dqn import DQNLearner
+from sar_agent.presets import make_config
 from sar_agent.task import ACTIONS
 from sar_msgs_py.epuck import WheelSpeeds
 

@@ -16,6 +16,7 @@ import pytest  # noqa: E402
 
 import bagtools  # noqa: E402
 from sar_agent.bag import report  # noqa: E402
+from sar_agent.tables import rate  # noqa: E402
 from sar_agent.bag.reader import read_all  # noqa: E402
 from sar_agent.bag.writer import BagWriter, RecordPolicy, WriterConfig  # noqa: E402
 
@@ -45,7 +46,7 @@ def _expected_table1() -> list[dict]:
         eps = [s for s in train if s.episode // PER_PART == part]
         wins = [s.steps for s in eps if s.success]
         rows.append({"part": part + 1, "episodes": len(eps), "successes": len(wins),
-                     "success_rate": len(wins) / len(eps), "min_steps": min(wins, default=None)})
+                     "success_rate": len(wins) / len(eps), "minimum_steps": min(wins, default=None)})
     return rows
 
 
@@ -55,17 +56,17 @@ def _expected_table2() -> list[dict]:
         eps = [s for s in SPECS if s.mode == mode]
         wins = [s.steps for s in eps if s.success]
         rows.append({"mode": mode, "episodes": len(eps), "successes": len(wins),
-                     "success_rate": len(wins) / len(eps), "min_steps": min(wins, default=None),
-                     "avg_steps": sum(s.steps for s in eps) / len(eps)})
+                     "success_rate": len(wins) / len(eps), "minimum_steps": min(wins, default=None),
+                     "average_steps": sum(s.steps for s in eps) / len(eps)})
     return rows
 
 
 def test_tables_equal_the_recorded_numbers(result: dict) -> None:
-    got1 = [{k: r[k] for k in ("part", "episodes", "successes", "success_rate", "min_steps")}
+    got1 = [{k: r[k] for k in ("part", "episodes", "successes", "success_rate", "minimum_steps")}
             for r in result["table1"]]
     assert got1 == _expected_table1()
-    got2 = [{k: r[k] for k in ("mode", "episodes", "successes", "success_rate", "min_steps",
-                               "avg_steps")} for r in result["table2"]]
+    got2 = [{k: r[k] for k in ("mode", "episodes", "successes", "success_rate", "minimum_steps",
+                               "average_steps")} for r in result["table2"]]
     assert got2 == _expected_table2()
     assert result["max_steps"] == 24 and result["notes"] == []
 
@@ -91,7 +92,7 @@ def test_outputs_exist_and_are_not_trivial(run: bagtools.WrittenRun, result: dic
         assert path.stat().st_size > 5_000 and image.shape[0] > 100 and image.shape[1] > 200
         assert image.std() > 0.05  # drawn, not blank
     markdown = (out / "report.md").read_text()
-    assert "| Part |" in markdown and "| Mode |" in markdown
+    assert "| part |" in markdown and "| mode |" in markdown
     assert markdown.count("](") == 4 and "![" in markdown
 
 
@@ -102,9 +103,9 @@ def test_stdout_tables(run: bagtools.WrittenRun, tmp_path: Path,
     text = capsys.readouterr().out
     assert "Table 1" in text and "Table 2" in text
     for row in _expected_table1():
-        assert f"{100 * row['success_rate']:.1f} %" in text
+        assert rate(row["success_rate"]) in text
     random_row = _expected_table2()[1]
-    assert f"{random_row['avg_steps']:.1f}" in text
+    assert f"{random_row['average_steps']:.2f}" in text
     assert (tmp_path / "o" / "summary.json").is_file()
 
 
@@ -161,6 +162,6 @@ def test_table2_has_one_row_per_shift_in_the_order_run(tmp_path: Path) -> None:
     rows = summary["table2"]
     assert [(r["mode"], r["shift"], r["episodes"], r["successes"]) for r in rows] == [
         ("eval", "", 4, 2), ("eval", "dim_light", 4, 3), ("eval", "latency", 4, 2)]
-    assert rows[1]["avg_steps"] == (10 + 30 + 12 + 13) / 4
+    assert rows[1]["average_steps"] == (10 + 30 + 12 + 13) / 4
     table = "\n".join(lines)
-    assert "Shift" in table and "nominal" in table and "dim_light" in table
+    assert "shift" in table and "nominal" in table and "dim_light" in table

@@ -13,18 +13,18 @@ import pytest
 import torch
 
 from sar_agent.checkpoint import load_checkpoint, save_checkpoint
+from configs import ALL_NAMES, config_named
 from sar_agent.dqn import (
-    PRESETS,
     DQNConfig,
     DQNLearner,
     QNetwork,
     describe_network,
     epsilon_at,
-    make_config,
     random_shift,
     saved_config,
     td_targets,
 )
+from sar_agent.presets import make_config
 from sar_agent.replay import ReplayBatch, ReplayJournal
 
 torch.set_num_threads(1)
@@ -45,7 +45,7 @@ def small_config(preset: str, **overrides: Any) -> DQNConfig:
         frame_stack=1,  # these tests feed single frames; stacking is tested in test_trainer
     )
     settings.update(overrides)
-    return make_config(preset, **settings)
+    return config_named(preset, **settings)
 
 
 def image(value: int, shape: tuple[int, int, int] = SMALL_SHAPE) -> np.ndarray:
@@ -72,55 +72,10 @@ def stored_transitions(learner: DQNLearner) -> list[tuple[int, int, float, int, 
 
 
 # ------------------------------------------------------------------ config
-def test_presets_match_their_definitions() -> None:
-    paper, strong = make_config("paper"), make_config("strong")
-    assert (paper.double_q, paper.dueling, paper.n_step, paper.loss, paper.max_grad_norm) == (
-        False, False, 1, "mse", None,
-    )
-    assert paper.learning_rate == 2.5e-4 and paper.reward_scale == 1.0
-    assert (strong.double_q, strong.dueling, strong.n_step, strong.loss, strong.max_grad_norm) == (
-        True, True, 3, "huber", 10.0,
-    )
-    assert strong.reward_scale == 0.1
-    protocol = ("gamma", "batch_size", "buffer_size", "learning_starts", "target_update_interval",
-                "epsilon_start", "epsilon_end", "episodes_per_part", "epsilon_decay_episodes", "image_shape")
-    assert all(getattr(paper, name) == getattr(strong, name) for name in protocol)
-    assert (paper.image_shape, paper.num_actions, paper.gamma, paper.frame_stack) == ((39, 52, 3), 5, 0.9, 1)
-    assert (strong.gamma, strong.frame_stack, strong.async_update, strong.augment_shift) == (0.9, 2, True, 0)
-    # `strong` took the stall cost in the ninth session; the variants before it are built without.
-    nostall = make_config("strong_nostall")
-    assert strong == dataclasses.replace(nostall, preset="strong", stall_penalty=2.0)
-    assert make_config("strong_augmented") == dataclasses.replace(nostall, preset="strong_augmented", augment_shift=2)
-    assert make_config("strong_slack") == dataclasses.replace(nostall, preset="strong_slack", step_cost=0.5)
-    assert make_config("strong_nstep5") == dataclasses.replace(nostall, preset="strong_nstep5", n_step=5)
-    assert make_config("strong_validated") == dataclasses.replace(
-        nostall, preset="strong_validated", validation_episodes=20, validation_from_part=4)
-    assert (paper.step_cost, strong.step_cost, paper.stall_penalty, strong.stall_penalty) == (0.0, 0.0, 0.0, 2.0)
-    assert "strong_stall" not in PRESETS  # it became `strong`: one name per config
-    assert make_config("strong_dr") == dataclasses.replace(strong, preset="strong_dr", randomization="train")
-    assert strong.randomization == paper.randomization == ""
-    with pytest.raises(ValueError, match="randomization must be '' or one of off, train, got 'heavy'"):
-        make_config("strong", randomization="heavy")
-
-
-def test_earlier_variants_keep_the_configs_they_were_measured_with() -> None:
-    assert make_config("paper_gamma099") == dataclasses.replace(make_config("paper"), preset="paper_gamma099",
-                                                                gamma=0.99)
-    strong = make_config("strong")
-    expected = {"strong_gamma099": (0.99, 2, True), "strong_stacked": (0.99, 2, False),
-                "strong_single": (0.99, 1, False), "strong_4frames": (0.99, 4, True)}
-    for preset, (gamma, frames, overlapped) in expected.items():
-        variant = make_config(preset)
-        assert (variant.gamma, variant.frame_stack, variant.async_update) == (gamma, frames, overlapped), preset
-        assert variant.stall_penalty == 0.0, preset
-        assert (variant.double_q, variant.dueling, variant.n_step, variant.loss) == (
-            strong.double_q, strong.dueling, strong.n_step, strong.loss), preset
-
-
 def test_make_config_overrides_and_rejects_unknowns() -> None:
     assert make_config("strong", seed=7).seed == 7
     assert make_config("paper", image_shape=[20, 30, 3]).image_shape == (20, 30, 3)
-    with pytest.raises(ValueError, match="valid presets: paper, paper_gamma099, strong"):
+    with pytest.raises(ValueError, match="presets: paper, strong, strong_dr .*experiment"):
         make_config("rainbow")
     with pytest.raises(ValueError, match="lr"):
         make_config("paper", lr=1e-3)
@@ -278,7 +233,7 @@ def fixed_batch(size: int = 32, num_actions: int = 5, shape: tuple[int, int, int
     )
 
 
-@pytest.mark.parametrize("preset", sorted(PRESETS))
+@pytest.mark.parametrize("preset", ALL_NAMES)
 def test_loss_falls_on_a_fixed_batch(preset: str) -> None:
     # Unshifted, so the batch stays fixed (augmentation has its own tests below).
     learner = DQNLearner(small_config(preset, learning_rate=1e-3, augment_shift=0))
@@ -301,7 +256,7 @@ def test_td_targets_double_q_hand_case() -> None:
     assert vanilla.tolist() == [6.0, 1.0]
 
 
-@pytest.mark.parametrize("preset", sorted(PRESETS))
+@pytest.mark.parametrize("preset", ALL_NAMES)
 def test_train_step_loss_matches_hand_computed_target(preset: str) -> None:
     learner = DQNLearner(small_config(preset, augment_shift=0))  # the hand computation sees raw images
     batch = fixed_batch(8, shape=learner.cfg.observation_shape)
@@ -553,7 +508,8 @@ def test_checkpoint_from_before_a_new_field_still_loads() -> None:
 
 
 def test_a_checkpoint_loads_by_its_fields_not_by_its_preset_name() -> None:
-    # Ninth session: `strong_stall` became `strong`, and the `strong` of before is now `strong_nostall`.
+    # A preset renamed (`strong_stall` became `strong`, and the `strong` of before `strong_nostall`):
+    # its checkpoints load by their fields.
     learner = DQNLearner(small_config("strong"))
     feed_random_steps(learner, 30)
     renamed = learner.state_dict()

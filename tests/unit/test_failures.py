@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from sar_agent.failures import (PINNED, PUSHING, REACHED, TURNING, TURN_ACTIONS, WANDERING, FailureCriteria,
+from failures import (PINNED, PUSHING, REACHED, TURNING, TURN_ACTIONS, WANDERING, FailureCriteria,
                                 classify_episode, count_modes)
 from sar_agent.task import ACTIONS
 

@@ -1,4 +1,4 @@
-"""launch_scripts/results_table.py: the per-seed summary of configurations (no ROS)."""
+"""launch_scripts/results_table.py: the README's tables from run summaries (no ROS)."""
 
 from __future__ import annotations
 
@@ -10,39 +10,48 @@ from scripts import load_script
 results_table = load_script("results_table")
 
 
-def write_eval(run: Path, episodes: int, success_rate: float, average_steps: float) -> None:
+def write_eval(run: Path, stem: str, episodes: int, success_rate: float, average_steps: float) -> None:
     run.mkdir(exist_ok=True)
     table2 = {"episodes": episodes, "success_rate": success_rate, "average_steps": average_steps,
               "minimum_steps": 30}
-    (run / f"eval_{episodes}_summary.json").write_text(json.dumps({"table2": table2}))
+    (run / f"{stem}_summary.json").write_text(json.dumps({"table2": table2}))
 
 
-def test_configuration_strips_only_a_seed_suffix() -> None:
-    assert results_table.configuration(Path("runs/strong_seed3")) == "strong"
-    assert results_table.configuration(Path("runs/strong_gamma08_seed1")) == "strong_gamma08"
-    assert results_table.configuration(Path("runs/strong")) == "strong"
-    assert results_table.configuration(Path("runs/strong_seedless")) == "strong_seedless"
+def test_a_run_is_its_configuration_and_seed(tmp_path: Path) -> None:
+    for name in ("strong_seed3", "strong_gamma08_seed1", "strong", "strong_seedless"):
+        (tmp_path / name).mkdir()
+    runs = [results_table.Run.read(tmp_path / name) for name in ("strong_seed3", "strong_gamma08_seed1",
+                                                                  "strong", "strong_seedless")]
+    assert [(r.configuration, r.seed) for r in runs] == [("strong", 3), ("strong_gamma08", 1), ("strong", 0),
+                                                         ("strong_seedless", 0)]
 
 
-def test_seed_table_means_over_seeds_and_pools_the_100_arena_episodes(tmp_path: Path) -> None:
-    write_eval(tmp_path / "strong", 40, 0.8, 125.0)
-    write_eval(tmp_path / "strong", 100, 0.81, 125.0)
-    write_eval(tmp_path / "strong_seed1", 40, 0.675, 175.0)
-    write_eval(tmp_path / "strong_seed1", 100, 0.79, 140.0)
-    write_eval(tmp_path / "paper", 40, 0.6, 225.0)  # one seed only: no row
-    lines = results_table.seed_table([tmp_path / "strong", tmp_path / "strong_seed1", tmp_path / "paper"])
-    assert len(lines) == 3
+def test_the_headline_takes_the_default_seed_the_mean_and_the_pooled_100(tmp_path: Path) -> None:
+    write_eval(tmp_path / "strong", "eval_40", 40, 0.8, 125.0)
+    write_eval(tmp_path / "strong", "eval_100", 100, 0.81, 125.0)
+    write_eval(tmp_path / "strong_seed1", "eval_40", 40, 0.675, 175.0)
+    write_eval(tmp_path / "strong_seed1", "eval_100", 100, 0.79, 140.0)
+    (tmp_path / "strong" / "train_wall_time.txt").write_text("training wall time: 960 s\n")
+    runs = [results_table.Run.read(tmp_path / n) for n in ("strong_seed1", "strong")]
+    lines = results_table.headline(runs)
     # mean of 80 and 67.5 is 73.75; 160 of 200 pooled, SE sqrt(.8 * .2 / 200)
-    assert lines[2] == "| `strong` | 2 | 80 / 67.5 % | 73.8 % | 150.0 | 160/200 = 80 % (SE 2.8, 2 seeds) |"
+    assert lines[3] == "| sar `strong` | 80 % | 125.00 | 73.8 % | 150.00 | 2 | 160/200 = 80 % (SE 2.8) | 16.0 min |"
+    assert lines[2].startswith("| Abdeh et al. 2021 (Webots), one run | 56 % | 242.44 |")
 
 
-def test_no_seed_table_without_repeated_configurations(tmp_path: Path) -> None:
-    write_eval(tmp_path / "strong", 40, 0.8, 125.0)
-    assert results_table.seed_table([tmp_path / "strong"]) == []
+def test_the_shift_table_means_each_condition_over_seeds(tmp_path: Path) -> None:
+    for run, base in (("strong_dr", 0.9), ("strong_dr_seed1", 0.8)):
+        write_eval(tmp_path / run, "eval_40", 40, base, 100.0)
+        write_eval(tmp_path / run, "eval_40_dim_light", 40, base - 0.1, 120.0)
+    write_eval(tmp_path / "strong_dr", "eval_40_hires", 40, 0.75, 130.0)  # one seed only: marked
+    runs = [results_table.Run.read(tmp_path / n) for n in ("strong_dr", "strong_dr_seed1")]
+    (row,) = results_table.shift_table(runs, 40)[2:]
+    cells = row.strip("| ").split(" | ")
+    assert cells[:4] == ["`strong_dr`", "2", "85 % / 100.00", "-"]  # nominal, grey_walls (none)
+    assert cells[4] == "75 % / 120.00" and cells[-1] == "75 % / 130.00 (1)"
 
 
-def test_a_row_shows_a_rate_to_the_decimal_it_takes() -> None:
-    table2 = {"episodes": 40, "success_rate": 17 / 40, "average_steps": 257.625, "minimum_steps": 30}
-    assert results_table.row("r", table2, "1 min") == ("r", "42.5%", "257.62", "30", "1 min")
-    assert results_table.row("r", {**table2, "success_rate": 0.6}, "")[1] == "60%"
-    assert results_table.row("r", {**table2, "minimum_steps": None}, "")[3] == "-"  # no success
+def test_rates_show_the_decimal_they_take(tmp_path: Path) -> None:
+    write_eval(tmp_path / "paper", "eval_40", 40, 17 / 40, 257.625)
+    lines = results_table.run_rows([results_table.Run.read(tmp_path / "paper")])
+    assert lines[2] == "| `paper` | eval_40 | 40 | 42.5 % | 257.62 | 30 |"

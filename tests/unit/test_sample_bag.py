@@ -48,6 +48,6 @@ def test_bag_report_tables_match_the_recorded_episode_records(tmp_path: Path) ->
     row = next(r for r in summary["table2"] if r["mode"] == "eval")
     assert row["episodes"] == len(evaluation)
     assert row["success_rate"] == len(successes) / len(evaluation)
-    assert row["avg_steps"] == sum(int(r["steps"]) for r in evaluation) / len(evaluation)
-    assert row["min_steps"] == min(successes)
+    assert row["average_steps"] == sum(int(r["steps"]) for r in evaluation) / len(evaluation)
+    assert row["minimum_steps"] == min(successes)
     assert summary["table1"][0]["episodes"] == len(training)

@@ -15,11 +15,13 @@ import pytest
 import torch
 
 from sar_agent.checkpoint import load_checkpoint
-from sar_agent.dqn import epsilon_at, make_config
+from sar_agent.dqn import epsilon_at
+from configs import config_named
 from sar_agent.envs import DirectEnv
-from sar_agent.failures import MODES, REACHED
+from failures import MODES, REACHED
+from sar_agent.tables import markdown, rate, summarize, table1, table2, table2_cells
 from sar_agent.trainer import CHECKPOINT_NAME, EVAL_SEED_OFFSET, EpisodeRecord, NoHooks, RunConfig, Runner, \
-    StepRecord, format_episode, per_part, summarize
+    StepRecord, format_episode
 from scripts import load_script
 
 EPISODES, PER_PART, MAX_STEPS = 6, 4, 25
@@ -28,9 +30,10 @@ COMPARED = ("mode", "part", "episode", "steps", "success", "episode_return", "ep
 
 
 def tiny_dqn(preset: str = "paper", **overrides: Any):
+    """A small config of a preset or an experiment."""
     settings = dict(learning_starts=20, buffer_size=500, batch_size=8, target_update_interval=50,
                     episodes_per_part=PER_PART, epsilon_decay_episodes=2)
-    return make_config(preset, **{**settings, **overrides})
+    return config_named(preset, **{**settings, **overrides})
 
 
 def train_run(output_dir: Path, episodes: int = EPISODES) -> RunConfig:
@@ -96,7 +99,7 @@ def test_training_writes_checkpoint_log_and_summary(trained: dict[str, Any]) -> 
     assert summary["mode"] == "train" and summary["preset"] == "paper"
     assert summary["step_limit"] == MAX_STEPS and summary["arena_seed"] == 0
     assert summary["table2"]["episodes"] == EPISODES
-    assert [part["part"] for part in summary["table1"]] == [0, 1]
+    assert [part["part"] for part in summary["table1"]] == [1, 2]  # as the paper numbers its parts
     assert [part["episodes"] for part in summary["table1"]] == [PER_PART, EPISODES - PER_PART]
     assert [part["first_episode"] for part in summary["table1"]] == [0, PER_PART]
 
@@ -230,8 +233,8 @@ def test_eval_loads_the_checkpoint_and_acts_greedily(trained: dict[str, Any]) ->
 
 
 def test_failure_modes_script_replays_a_checkpoint(trained: dict[str, Any], capsys: pytest.CaptureFixture) -> None:
-    """launch_scripts/failure_modes.py: one greedy in-process episode, its ending and its stuck steps."""
-    script = load_script("failure_modes")
+    """launch_scripts/experiments/failure_modes.py: one greedy in-process episode, its ending and its stuck steps."""
+    script = load_script("experiments/failure_modes")
     assert script.main([str(trained["out"]), "--episodes", "1"]) == 0
     lines = capsys.readouterr().out.splitlines()
     mode, steps, stalled_steps = re.fullmatch(r"arena   0: (\w+) +steps +(\d+) stalled +(\d+) final distance .* m",
@@ -242,8 +245,8 @@ def test_failure_modes_script_replays_a_checkpoint(trained: dict[str, Any], caps
 
 
 def test_eval_noise_script_replicates_one_evaluation(trained: dict[str, Any], capsys: pytest.CaptureFixture) -> None:
-    """launch_scripts/eval_noise.py: an exact and a perturbed greedy replica of one arena, and its summary."""
-    script = load_script("eval_noise")
+    """launch_scripts/experiments/eval_noise.py: an exact and a perturbed greedy replica of one arena, and its summary."""
+    script = load_script("experiments/eval_noise")
     assert script.main([str(trained["out"]), "--episodes", "1", "--replicas", "2", "--wheel-noise", "0.01"]) == 0
     lines = capsys.readouterr().out.splitlines()
     replicas = [re.fullmatch(rf"replica {r}( \(exact\))?: (\d)/1 = .*%, average steps (\d+)\.00", lines[1 + r])
@@ -407,21 +410,32 @@ def test_runner_charges_the_stall_penalty_on_steps_the_pose_did_not_change(tmp_p
 
 
 # --- tables ----------------------------------------------------------------------------------
-def record(episode: int, steps: int, success: bool) -> EpisodeRecord:
-    return EpisodeRecord("train", episode // 2, episode, steps, success, 0.0, 1.0, math.nan, 0, episode, 0.0,
-                         0.0, 0.0)
+def record(episode: int, steps: int, success: bool, mode: str = "train", shift: str = "") -> EpisodeRecord:
+    return EpisodeRecord(mode, episode // 2, episode, steps, success, 0.0, 1.0, math.nan, 0, episode, 0.0,
+                         0.0, 0.0, shift=shift)
 
 
 def test_summaries_are_the_papers_tables() -> None:
     records = [record(0, 100, False), record(1, 30, True), record(2, 50, True), record(3, 400, False)]
-    table2 = summarize(records)
-    assert table2 == {"episodes": 4, "average_steps": 145.0, "success_rate": 0.5, "minimum_steps": 30.0}
-    table1 = per_part(records, 2)
-    assert [(p["part"], p["first_episode"], p["success_rate"], p["minimum_steps"]) for p in table1] == \
-        [(0, 0, 0.5, 30.0), (1, 2, 0.5, 50.0)]
-    empty = summarize([])
-    assert empty["episodes"] == 0 and math.isnan(empty["success_rate"])
-    assert math.isnan(summarize([record(0, 10, False)])["minimum_steps"])
+    assert summarize(records) == {"episodes": 4, "successes": 2, "success_rate": 0.5, "average_steps": 145.0,
+                                  "average_steps_successes": 40.0, "minimum_steps": 30}
+    rows = table1(records, 2)
+    assert [(p["part"], p["first_episode"], p["last_episode"], p["success_rate"], p["minimum_steps"])
+            for p in rows] == [(1, 0, 1, 0.5, 30), (2, 2, 3, 0.5, 50)]
+    assert summarize([])["success_rate"] is None
+    assert summarize([record(0, 10, False)])["minimum_steps"] is None  # JSON null, not NaN
+
+
+def test_table2_has_a_row_per_mode_and_shift_and_rates_take_their_decimal() -> None:
+    records = [record(k, 10 + k, k % 2 == 0, "eval", shift) for shift in ("", "hires") for k in range(4)]
+    records += [record(0, 400, False, "random")]
+    rows = table2(records)
+    assert [(r["mode"], r["shift"], r["successes"]) for r in rows] == [("eval", "", 2), ("eval", "hires", 2),
+                                                                       ("random", "", 0)]
+    assert (rate(17 / 40), rate(0.5), rate(None)) == ("42.5 %", "50 %", "-")
+    head, body = table2_cells(rows)
+    assert head[:2] == ["mode", "shift"] and body[0][:4] == ["eval", "nominal", "4", "50 %"]
+    assert markdown(head, body)[1] == "|---|---|---|---|---|---|---|"
 
 
 def test_frame_stack_keeps_the_last_frames_along_channels() -> None:
@@ -436,7 +450,7 @@ def test_frame_stack_keeps_the_last_frames_along_channels() -> None:
 
 
 def test_stacked_preset_trains_and_evaluates_on_directenv(tmp_path: Path) -> None:
-    config = make_config("strong_stacked", learning_starts=20, buffer_size=200, batch_size=8,
+    config = config_named("strong_stacked", learning_starts=20, buffer_size=200, batch_size=8,
                          episodes_per_part=4, epsilon_decay_episodes=2)
     Runner(DirectEnv(), RunConfig(episodes=2, episodes_per_part=4, max_steps=25, output_dir=tmp_path),
            config, log=lambda _line: None).execute()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -11,7 +12,8 @@ import pytest
 import torch
 
 from sar_agent.checkpoint import load_checkpoint
-from sar_agent.dqn import PRESETS, make_config
+from configs import config_named
+from sar_agent.presets import make_config
 from sar_agent.envs import DirectEnv
 from sar_agent.trainer import (BEST_NAME, CHECKPOINT_NAME, EVAL, VALIDATE, VALIDATION_SEED_OFFSET, NoHooks,
                                RunConfig, Runner)
@@ -151,8 +153,8 @@ def test_validation_settings_are_checked_and_the_paper_does_not_validate() -> No
     with pytest.raises(ValueError, match="validation_from_part"):
         make_config("paper", validation_from_part=0)
     assert make_config("paper").validation_episodes == 0 and make_config("strong").validation_episodes == 0
-    validated = make_config("strong_validated")
+    validated = config_named("strong_validated")
     assert (validated.validation_episodes, validated.validation_from_part) == (20, 4)
-    # Apart from validation, strong_validated is strong: the same training run.
-    learner_fields = {k: v for k, v in PRESETS["strong_validated"].items() if not k.startswith("validation")}
-    assert learner_fields == PRESETS["strong_nostall"]  # the `strong` it was measured against
+    # Apart from validation, strong_validated is strong_nostall: the same training run.
+    assert dataclasses.replace(validated, preset="strong_nostall", validation_episodes=0, validation_from_part=1) \
+        == config_named("strong_nostall")

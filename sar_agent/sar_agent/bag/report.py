@@ -40,6 +40,7 @@ from matplotlib.transforms import Affine2D  # noqa: E402
 from sar_msgs_py import names  # noqa: E402
 from sar_msgs_py.images import ImageDecodeError, decode, decode_compressed  # noqa: E402
 
+from sar_agent.tables import markdown, table1, table1_cells, table2, table2_cells, text  # noqa: E402
 from .common import BagError, topic_matches  # noqa: E402
 from .reader import BagMessage, ReadReport, bag_topics, read_messages  # noqa: E402
 
@@ -252,93 +253,14 @@ def finishing_step(ep: Episode, max_steps: int) -> int:
     return int(ep.steps) if ep.success and ep.steps is not None else max_steps
 
 
-def _stats(episodes: Sequence[Episode]) -> dict[str, Any]:
-    steps = [e.steps for e in episodes if e.steps is not None]
-    wins = [e.steps for e in episodes if e.success and e.steps is not None]
-    successes = sum(1 for e in episodes if e.success)
-    return {
-        "episodes": len(episodes),
-        "successes": successes,
-        "success_rate": successes / len(episodes) if episodes else None,
-        "min_steps": min(wins) if wins else None,
-        "avg_steps": sum(steps) / len(steps) if steps else None,
-        "avg_steps_successes": sum(wins) / len(wins) if wins else None,
-    }
-
-
-def table1(episodes: Sequence[Episode], per_part: int) -> list[dict[str, Any]]:
-    """Training episodes per part of ``per_part`` (part = episode index // per_part)."""
-    parts: dict[int, list[Episode]] = {}
-    for ep in episodes:
-        if ep.mode == "train":
-            index = ep.episode if ep.episode is not None else ep.ordinal
-            parts.setdefault(index // per_part, []).append(ep)
-    rows = []
-    for part in sorted(parts):
-        stats = _stats(parts[part])
-        rows.append({"part": part + 1, "first_episode": part * per_part,
-                     "last_episode": part * per_part + per_part - 1,
-                     **{k: stats[k] for k in ("episodes", "successes", "success_rate",
-                                              "min_steps")}})
-    return rows
-
-
-def table2(episodes: Sequence[Episode]) -> list[dict[str, Any]]:
-    """One row per non-training mode and shift ("eval" first, then "random", then any other;
-    nominal before the shifts, in the order the run met them)."""
-    order: dict[str, int] = {}
-    for e in episodes:
-        order.setdefault(e.shift, len(order) if e.shift else -1)
-    keys = sorted({(e.mode, e.shift) for e in episodes if e.mode != "train"},
-                  key=lambda k: ({"eval": 0, "random": 1}.get(k[0], 2), k[0], order[k[1]]))
-    return [{"mode": m, "shift": shift, **_stats([e for e in episodes if (e.mode, e.shift) == (m, shift)])}
-            for m, shift in keys]
-
-
-def _fmt(value: Any, pct: bool = False) -> str:
-    if value is None:
-        return "-"
-    if pct:
-        return f"{100.0 * value:.1f} %"
-    if isinstance(value, float):
-        return f"{value:.1f}"
-    return str(value)
-
-
 def table_lines(rows1: Sequence[dict[str, Any]], rows2: Sequence[dict[str, Any]],
-                per_part: int, markdown: bool) -> list[str]:
-    head1 = ["Part", "Episodes", "Success rate", "Min steps"]
-    body1 = [[f"{r['part']} ({r['first_episode']}-{r['last_episode']})", _fmt(r["episodes"]),
-              _fmt(r["success_rate"], True), _fmt(r["min_steps"])] for r in rows1]
-    shifted = any(r.get("shift") for r in rows2)
-    head2 = ["Mode", *(["Shift"] if shifted else []), "Episodes", "Average steps", "Avg steps (successes)",
-             "Success rate", "Min steps"]
-    body2 = [[r["mode"], *([r.get("shift") or "nominal"] if shifted else []), _fmt(r["episodes"]),
-              _fmt(r["avg_steps"]), _fmt(r["avg_steps_successes"]), _fmt(r["success_rate"], True),
-              _fmt(r["min_steps"])] for r in rows2]
+                per_part: int, as_markdown: bool) -> list[str]:
+    render = markdown if as_markdown else text
     title1 = f"Table 1. Training, per part of {per_part} episodes"
     title2 = "Table 2. Evaluation (average over all episodes; min over successes)"
-    render = _markdown_table if markdown else _text_table
-    lines = [("### " if markdown else "") + title1, *render(head1, body1), ""]
-    lines += [("### " if markdown else "") + title2, *render(head2, body2)]
+    lines = [("### " if as_markdown else "") + title1, *render(*table1_cells(rows1)), ""]
+    lines += [("### " if as_markdown else "") + title2, *render(*table2_cells(rows2))]
     return lines
-
-
-def _text_table(head: list[str], body: list[list[str]]) -> list[str]:
-    if not body:
-        return ["(no episodes)"]
-    widths = [max(len(row[i]) for row in [head, *body]) for i in range(len(head))]
-    return ["  ".join(c.rjust(w) for c, w in zip(row, widths)) for row in [head, *body]]
-
-
-def _markdown_table(head: list[str], body: list[list[str]]) -> list[str]:
-    if not body:
-        return ["(no episodes)"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    return lines + ["| " + " | ".join(row) + " |" for row in body]
-
-
-# -- figures ----------------------------------------------------------------------------------
 
 
 def _save(fig: Any, path: Path) -> str:

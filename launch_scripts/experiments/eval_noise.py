@@ -5,8 +5,8 @@ with each commanded wheel speed scaled by a factor from [1 - wheel_noise, 1] (1e
 nanometres over an episode, invisible to the camera). Where a replica's outcome differs, chaotic
 contacts decided it, not the policy.
 
-    .venv/bin/python launch_scripts/eval_noise.py runs/paper                  # 40 arenas, 8 replicas
-    .venv/bin/python launch_scripts/eval_noise.py runs/strong --replicas 4 --episodes 100
+    .venv/bin/python launch_scripts/experiments/eval_noise.py runs/paper                  # 40 arenas, 8 replicas
+    .venv/bin/python launch_scripts/experiments/eval_noise.py runs/strong --replicas 4 --episodes 100
 
 Prints each replica's success and average steps, per arena how many replicas reached the victim,
 the mean over replicas, and the standard error of one greedy rate that the perturbations alone
@@ -22,9 +22,8 @@ import csv
 import sys
 from pathlib import Path
 
-from sar_agent.dqn import make_config
-from sar_agent.envs import DirectEnv
-from sar_agent.replays import OutcomeSpread, replay_episode
+from replays import OutcomeSpread, WheelNoiseEnv, replay_episode
+from sar_agent.presets import make_config
 from sar_agent.trainer import CHECKPOINT_NAME, EVAL, EVAL_SEED_OFFSET, RunConfig, learner_from_checkpoint
 
 # Replica r, arena i is reset with seed r * SEED_STRIDE + i: every (replica, arena) has its own
@@ -38,7 +37,7 @@ def replicate(run: Path, episodes: int, replicas: int, wheel_noise: float,
     learner = learner_from_checkpoint(run / CHECKPOINT_NAME, make_config("paper"))
     rows, average_steps = [], []
     for replica in range(replicas):
-        env = DirectEnv(wheel_noise=0.0 if replica == 0 else wheel_noise)
+        env = WheelNoiseEnv(0.0 if replica == 0 else wheel_noise)
         try:
             replays = [replay_episode(env, learner, eval_seed, index, seed=replica * SEED_STRIDE + index)
                        for index in range(episodes)]

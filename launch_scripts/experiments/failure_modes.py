@@ -3,8 +3,8 @@
 says how each episode ended (sar_agent.failures: reached, pushing, turning, pinned, wandering)
 and how many of its steps left the robot stuck (sar_agent.task.stalled).
 
-    .venv/bin/python launch_scripts/failure_modes.py runs/strong            # 40 arenas of seed 1000000
-    .venv/bin/python launch_scripts/failure_modes.py runs/strong --episodes 100
+    .venv/bin/python launch_scripts/experiments/failure_modes.py runs/strong            # 40 arenas of seed 1000000
+    .venv/bin/python launch_scripts/experiments/failure_modes.py runs/strong --episodes 100
 
 In-process replays of a policy can differ from its evaluation through ROS in a few arenas (the
 cmd_vel round trip is a few ulps off and contacts amplify it; README, Limitations).
@@ -16,10 +16,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from sar_agent.dqn import make_config
+from failures import REACHED, count_modes
+from replays import replay_episode
 from sar_agent.envs import DirectEnv
-from sar_agent.failures import REACHED, count_modes
-from sar_agent.replays import replay_episode
+from sar_agent.presets import make_config
 from sar_agent.trainer import CHECKPOINT_NAME, EVAL_SEED_OFFSET, learner_from_checkpoint
 
 

@@ -1,8 +1,8 @@
-"""Greedy in-process replays of a checkpoint on held-out arenas (pure, no ROS).
+"""Greedy in-process replays of a checkpoint on held-out arenas (pure, no ROS; experiments only).
 
-``launch_scripts/failure_modes.py`` sorts how the episodes end; ``launch_scripts/eval_noise.py``
-replays one evaluation under physically invisible wheel-speed perturbations and measures how much
-of a greedy success rate is decided by chaotic contacts rather than by the weights.
+``failure_modes.py`` sorts how the episodes end; ``eval_noise.py`` replays one evaluation under
+physically invisible wheel-speed perturbations and measures how much of a greedy success rate is
+decided by chaotic contacts rather than by the weights.
 """
 
 from __future__ import annotations
@@ -11,13 +11,37 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
+import math
+
+from failures import REACHED, classify_episode
 from sar_agent.dqn import DQNLearner
 from sar_agent.envs import DirectEnv
-from sar_agent.failures import REACHED, classify_episode
 from sar_agent.task import stalled
 from sar_agent.trainer import EVAL, FrameStack, RunConfig
+from sar_msgs_py.epuck import WheelSpeeds
 
 EVAL_STEP_LIMIT = RunConfig(mode=EVAL).step_limit  # the paper's evaluation limit (400)
+
+
+class WheelNoiseEnv(DirectEnv):
+    """DirectEnv whose commanded wheel speeds are each scaled by a factor drawn uniformly from
+    [1 - wheel_noise, 1] (never up: a speed at the motor limit would be clipped back), from the
+    env's np_random, which reset(seed=...) seeds. Where a greedy policy pushes against a box its
+    outcome can hinge on a few ulps; 1e-9 gives physically invisible variants of one evaluation,
+    to measure that. 0 = the action table exactly, no draw."""
+
+    def __init__(self, wheel_noise: float, **kwargs: object) -> None:
+        if not (math.isfinite(wheel_noise) and 0.0 <= wheel_noise <= 0.1):
+            raise ValueError(f"wheel_noise must be in [0, 0.1], got {wheel_noise!r}")
+        super().__init__(**kwargs)
+        self.wheel_noise = float(wheel_noise)
+
+    def wheel_speeds(self, action: int) -> WheelSpeeds:
+        wheels = super().wheel_speeds(action)
+        if not self.wheel_noise:
+            return wheels
+        left, right = 1.0 - self.wheel_noise * self.np_random.random(2)
+        return WheelSpeeds(wheels.left * float(left), wheels.right * float(right))
 
 
 @dataclass(frozen=True)

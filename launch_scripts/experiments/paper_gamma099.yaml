@@ -1,0 +1,35 @@
+# Experiment paper_gamma099. Reproduce: launch_scripts/paper_protocol.sh paper_gamma099 runs/paper_gamma099
+tested: the paper's DQN at gamma 0.99 (the paper gives no gamma)
+outcome: 'worse: 27.5 % / 323.35 steps greedy on the 40 held-out arenas (seed 0), against 60 % at 0.9; paper took
+  gamma 0.9'
+measured: 2026-12-14, 9195f06
+learner:
+  image_shape: [39, 52, 3]
+  frame_stack: 1
+  num_actions: 5
+  gamma: 0.99
+  learning_rate: 0.00025
+  adam_eps: 1.0e-08
+  batch_size: 32
+  buffer_size: 50000
+  learning_starts: 1000
+  train_frequency: 4
+  target_update_interval: 1000
+  double_q: false
+  dueling: false
+  n_step: 1
+  loss: mse
+  max_grad_norm: null
+  reward_scale: 1.0
+  step_cost: 0.0
+  stall_penalty: 0.0
+  epsilon_start: 1.0
+  epsilon_end: 0.1
+  episodes_per_part: 50
+  epsilon_decay_episodes: 25
+  torch_threads: 1
+  async_update: false
+  augment_shift: 0
+  validation_episodes: 0
+  validation_from_part: 1
+  randomization: ''

@@ -1,0 +1,35 @@
+# Experiment paper_lr1e4. Reproduce: launch_scripts/paper_protocol.sh paper_lr1e4 runs/paper_lr1e4
+tested: the paper's DQN with Adam lr 1e-4 (SB3's and CleanRL's Atari default) instead of 2.5e-4
+outcome: 'no gain: 55.8 % over seeds 0-5 through ROS, but averaged over 8 invisibly perturbed replays seeds 0-3
+  reach 49.1 % against 54.4 %; paper kept 2.5e-4'
+measured: 2026-12-15, 33e8267
+learner:
+  image_shape: [39, 52, 3]
+  frame_stack: 1
+  num_actions: 5
+  gamma: 0.9
+  learning_rate: 0.0001
+  adam_eps: 1.0e-08
+  batch_size: 32
+  buffer_size: 50000
+  learning_starts: 1000
+  train_frequency: 4
+  target_update_interval: 1000
+  double_q: false
+  dueling: false
+  n_step: 1
+  loss: mse
+  max_grad_norm: null
+  reward_scale: 1.0
+  step_cost: 0.0
+  stall_penalty: 0.0
+  epsilon_start: 1.0
+  epsilon_end: 0.1
+  episodes_per_part: 50
+  epsilon_decay_episodes: 25
+  torch_threads: 1
+  async_update: false
+  augment_shift: 0
+  validation_episodes: 0
+  validation_from_part: 1
+  randomization: ''

@@ -1,0 +1,34 @@
+# Experiment strong_nostall_tf2. Reproduce: launch_scripts/paper_protocol.sh strong_nostall_tf2 runs/strong_nostall_tf2
+tested: strong_nostall with a gradient step every 2 env steps instead of 4
+outcome: 'worse and slower: 63.8 % (seeds 0, 1), 37 min sharing the machine'
+measured: 2026-12-14, fc83eeb
+learner:
+  image_shape: [39, 52, 3]
+  frame_stack: 2
+  num_actions: 5
+  gamma: 0.9
+  learning_rate: 0.00025
+  adam_eps: 0.00015
+  batch_size: 32
+  buffer_size: 50000
+  learning_starts: 1000
+  train_frequency: 2
+  target_update_interval: 1000
+  double_q: true
+  dueling: true
+  n_step: 3
+  loss: huber
+  max_grad_norm: 10.0
+  reward_scale: 0.1
+  step_cost: 0.0
+  stall_penalty: 0.0
+  epsilon_start: 1.0
+  epsilon_end: 0.1
+  episodes_per_part: 50
+  epsilon_decay_episodes: 25
+  torch_threads: 1
+  async_update: true
+  augment_shift: 0
+  validation_episodes: 0
+  validation_from_part: 1
+  randomization: ''

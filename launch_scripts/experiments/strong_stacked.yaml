@@ -1,0 +1,34 @@
+# Experiment strong_stacked. Reproduce: launch_scripts/paper_protocol.sh strong_stacked runs/strong_stacked
+tested: strong's learner on two stacked frames, synchronous updates, gamma 0.99
+outcome: 'better than one frame: 72.5 % (seed 0) against 42.5 %; strong took two frames'
+measured: 2026-12-14, fa3f5e2
+learner:
+  image_shape: [39, 52, 3]
+  frame_stack: 2
+  num_actions: 5
+  gamma: 0.99
+  learning_rate: 0.00025
+  adam_eps: 0.00015
+  batch_size: 32
+  buffer_size: 50000
+  learning_starts: 1000
+  train_frequency: 4
+  target_update_interval: 1000
+  double_q: true
+  dueling: true
+  n_step: 3
+  loss: huber
+  max_grad_norm: 10.0
+  reward_scale: 0.1
+  step_cost: 0.0
+  stall_penalty: 0.0
+  epsilon_start: 1.0
+  epsilon_end: 0.1
+  episodes_per_part: 50
+  epsilon_decay_episodes: 25
+  torch_threads: 1
+  async_update: false
+  augment_shift: 0
+  validation_episodes: 0
+  validation_from_part: 1
+  randomization: ''

@@ -1,0 +1,19 @@
+"""Learner configs by name, for the tests: a product preset or a registered experiment."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from sar_agent.dqn import DQNConfig
+from sar_agent.presets import PRESETS, load_experiment, make_config
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "launch_scripts" / "experiments"
+EXPERIMENT_NAMES = tuple(sorted(path.stem for path in EXPERIMENTS.glob("*.yaml")))
+ALL_NAMES = (*PRESETS, *EXPERIMENT_NAMES)
+
+
+def config_named(name: str, **overrides: Any) -> DQNConfig:
+    if name in PRESETS:
+        return make_config(name, **overrides)
+    return load_experiment(name, EXPERIMENTS).config(**overrides)

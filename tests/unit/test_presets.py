@@ -1,0 +1,116 @@
+"""Presets are data: complete, read-only, snapshot-tested; experiments live beside them and still load."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+import torch
+
+from configs import EXPERIMENT_NAMES, EXPERIMENTS, config_named
+from sar_agent.checkpoint import save_checkpoint
+from sar_agent.dqn import DQNConfig, DQNLearner
+from sar_agent.envs import DirectEnv
+from sar_agent.presets import PRESETS, learner_config, load_experiment, make_config
+from sar_agent.trainer import CHECKPOINT_NAME, RunConfig, Runner, learner_from_checkpoint
+
+SNAPSHOT = Path(__file__).resolve().parent / "snapshots" / "presets.txt"
+FIELDS = {f.name for f in dataclasses.fields(DQNConfig)} - {"preset", "seed"}
+
+
+def resolved() -> str:
+    """Every product preset's fully resolved config, one ``name = value`` per field."""
+    return "".join(f"[{name}]\n{make_config(name).describe()}\n\n" for name in PRESETS)
+
+
+HEADER = "# Every product preset, fully resolved. A preset changes only with this file: {}\n"
+
+
+def test_every_preset_resolves_to_its_committed_snapshot() -> None:
+    assert SNAPSHOT.read_text() == HEADER.format("PYTHONPATH=tests .venv/bin/python tests/unit/test_presets.py") + resolved()
+
+
+def test_presets_are_complete_and_read_only() -> None:
+    assert list(PRESETS) == ["paper", "strong", "strong_dr"]
+    for name, fields in PRESETS.items():
+        assert set(fields) == FIELDS, (name, FIELDS ^ set(fields))
+        with pytest.raises(TypeError):
+            fields["gamma"] = 0.5  # type: ignore[index]
+    with pytest.raises(TypeError):
+        PRESETS["rainbow"] = {}  # type: ignore[index]
+
+
+def test_strong_dr_is_strong_trained_with_randomization() -> None:
+    strong, paper = make_config("strong"), make_config("paper")
+    assert make_config("strong_dr") == dataclasses.replace(strong, preset="strong_dr", randomization="train")
+    assert strong.randomization == paper.randomization == ""
+    with pytest.raises(ValueError, match="randomization must be '' or one of off, train, got 'heavy'"):
+        make_config("strong", randomization="heavy")
+
+
+def test_every_experiment_says_what_it_tested_and_how_it_came_out() -> None:
+    assert len(EXPERIMENT_NAMES) >= 14
+    for name in EXPERIMENT_NAMES:
+        experiment = load_experiment(name, EXPERIMENTS)
+        assert set(experiment.learner) == FIELDS, name  # complete, as presets
+        assert experiment.tested and experiment.outcome and experiment.measured.startswith("2026-"), name
+        assert "\n" not in experiment.outcome.strip()
+        assert experiment.config().preset == name
+
+
+def test_experiments_keep_the_configs_they_were_measured_with() -> None:
+    strong = make_config("strong")
+    nostall = config_named("strong_nostall")
+    assert strong == dataclasses.replace(nostall, preset="strong", stall_penalty=2.0)
+    for name, change in {"strong_augmented": {"augment_shift": 2}, "strong_slack": {"step_cost": 0.5},
+                         "strong_nstep5": {"n_step": 5}, "strong_nostall_tf2": {"train_frequency": 2},
+                         "strong_nostall_gamma08": {"gamma": 0.8},
+                         "strong_validated": {"validation_episodes": 20, "validation_from_part": 4}}.items():
+        assert config_named(name) == dataclasses.replace(nostall, preset=name, **change), name
+    for name, change in {"paper_gamma099": {"gamma": 0.99}, "paper_gamma08": {"gamma": 0.8},
+                         "paper_lr1e4": {"learning_rate": 1e-4}}.items():
+        assert config_named(name) == dataclasses.replace(make_config("paper"), preset=name, **change), name
+    for name, (frames, overlapped) in {"strong_gamma099": (2, True), "strong_stacked": (2, False),
+                                       "strong_single": (1, False), "strong_4frames": (4, True)}.items():
+        assert config_named(name) == dataclasses.replace(nostall, preset=name, gamma=0.99, frame_stack=frames,
+                                                         async_update=overlapped), name
+
+
+def test_learner_config_takes_an_experiment_by_name_or_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(EXPERIMENTS.parent.parent)  # names resolve against launch_scripts/experiments/
+    assert learner_config(experiment="strong_slack", seed=3) == config_named("strong_slack", seed=3)
+    assert learner_config("paper", experiment=str(EXPERIMENTS / "paper_gamma08.yaml")).gamma == 0.8
+    assert learner_config("strong") == make_config("strong")
+    with pytest.raises(FileNotFoundError, match="no experiment .*rainbow.yaml .*known in .*strong_slack"):
+        learner_config(experiment="rainbow")
+
+
+@pytest.mark.parametrize("name", [*PRESETS, *EXPERIMENT_NAMES])
+def test_a_checkpoint_of_every_kind_evaluates_and_resumes(name: str, tmp_path: Path) -> None:
+    """Runs trained under any preset or experiment name: evaluation takes the checkpoint's own config,
+    and a run resumes when started with the same configuration (a preset or -p experiment:=)."""
+    small = dict(image_shape=(20, 24, 3), buffer_size=64, batch_size=8, learning_starts=8, episodes_per_part=2,
+                 epsilon_decay_episodes=1, validation_episodes=0, async_update=False)
+    config = config_named(name, **small)
+    torch.manual_seed(0)
+    learner = DQNLearner(config)
+    path = tmp_path / CHECKPOINT_NAME
+    save_checkpoint(path, {"learner": learner.state_dict(), "records": [], "next_episode": 1,
+                           "validation_records": [], "validations": []})
+    evaluated = learner_from_checkpoint(path, make_config("paper"))  # the fallback is never used
+    assert evaluated.cfg == config
+    assert all(torch.equal(a, b) for a, b in zip(evaluated.online.state_dict().values(),
+                                                 learner.online.state_dict().values()))
+    env = DirectEnv()
+    try:
+        runner = Runner(env, RunConfig(episodes=1, output_dir=tmp_path), config_named(name, **small),
+                        log=lambda _line: None)
+        runner.prepare()
+        assert runner.next_episode == 1 and runner.learner.cfg == config
+    finally:
+        env.close()
+
+
+if __name__ == "__main__":  # rewrite the snapshot after a deliberate change of a preset
+    SNAPSHOT.write_text(HEADER.format("PYTHONPATH=tests .venv/bin/python tests/unit/test_presets.py") + resolved())
