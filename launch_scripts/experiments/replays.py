@@ -17,10 +17,9 @@ from failures import REACHED, classify_episode
 from sar_agent.dqn import DQNLearner
 from sar_agent.envs import DirectEnv
 from sar_agent.task import stalled
-from sar_agent.trainer import EVAL, FrameStack, RunConfig
+from sar_agent.trainer import EVAL_STEP_LIMIT, FrameStack
 from sar_msgs_py.epuck import WheelSpeeds
 
-EVAL_STEP_LIMIT = RunConfig(mode=EVAL).step_limit  # the paper's evaluation limit (400)
 
 
 class WheelNoiseEnv(DirectEnv):

@@ -8,6 +8,7 @@ sar_agent:
     robot_profile: sar_sim
     mode: train
     preset: paper
+    experiment: ""
     episodes: 400
     episodes_per_part: 50
     eval_episodes: 40

@@ -16,7 +16,6 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -28,10 +27,11 @@ from sar_agent.recording import EpisodeRecorder
 from sar_agent.ros_env import COMMAND_TYPES, RosEnv, RosEnvConfig, publish, recorded_topics
 from sar_agent.task import TaskConfig
 from sar_agent.tables import summarize, table1, table1_cells, table2_cells, text
-from sar_agent.trainer import EpisodeRecord, Runner, RunConfig, StepRecord
+from sar_agent.trainer import EVAL_SEED_OFFSET, EVAL_STEP_LIMIT, EpisodeRecord, Runner, RunConfig, StepRecord
 from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import seconds_to_time
 from sar_msgs_py.interrupts import InterruptOnce
+from sar_msgs_py.parameters import ParameterSpec, declare
 from sar_sim.randomization import SHIFTS
 
 ALL_SHIFTS, NOMINAL = "all", "nominal"
@@ -47,27 +47,81 @@ def shift_list(value: str) -> list[str]:
         raise ValueError(f"shift must be '', {ALL_SHIFTS}, or a list of distinct shifts of {', '.join(SHIFTS)} "
                          f"(and {NOMINAL}), got '{value}'")
     return names
+
+
 STATUS_PERIOD_SEC = 1.0
-
-
-def _int(low: int, high: int) -> dict[str, Any]:
-    return {"integer_range": [IntegerRange(from_value=low, to_value=high, step=1)]}
-
-
-def _float(low: float, high: float) -> dict[str, Any]:
-    return {"floating_point_range": [FloatingPointRange(from_value=low, to_value=high, step=0.0)]}
-
-
-# Learner fields a ROS parameter may override: (name, unset, description, range). The unset default
-# lies outside the field's valid values and keeps the preset's; any other value goes to DQNConfig,
-# which refuses what it cannot take (learning_rate 0, gamma -0.5) with a clear error.
-LEARNER_OVERRIDES: tuple[tuple[str, int | float, str, dict[str, Any]], ...] = (
-    ("learning_starts", -1, "env steps before learning; -1 = preset", _int(-1, 10_000_000)),
-    ("gamma", -1.0, "discount factor; -1 = preset", _float(-1.0, 1.0)),
-    ("learning_rate", -1.0, "Adam step size; -1 = preset", _float(-1.0, 1.0)),
-    ("train_frequency", 0, "env steps per gradient step; 0 = preset", _int(0, 1000)),
-    ("validation_episodes", -1, "greedy validation episodes after each part (model selection, best.pt); "
-     "-1 = preset", _int(-1, 100_000)),
+_RUN, _ENV, _SIM_PROFILE = RunConfig(), RosEnvConfig(), profile("sar_sim")
+# Every parameter of agent_node, in declaration order (docs/parameters.md is generated from these
+# tables). robot_profile comes first: it sets the defaults of PROFILE_KEYS (here: sar_sim's).
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("robot_profile", "sar_sim", "whose topics and conventions: " + " | ".join(ROBOT_PROFILES)
+                  + " (sets the defaults of " + ", ".join(PROFILE_KEYS) + ")"),
+    ParameterSpec("mode", _RUN.mode, "train | eval | random; exits 0 when its episodes are done, 1 on failure, "
+                  "130 when interrupted"),
+    ParameterSpec("preset", "paper", "learner preset: " + " | ".join(PRESETS)),
+    ParameterSpec("experiment", "", "a registered experiment instead of the preset: a name in "
+                  "launch_scripts/experiments/ (relative to the working directory) or a path to its YAML"),
+    ParameterSpec("episodes", _RUN.episodes, "training episodes", 0, 100_000),
+    ParameterSpec("episodes_per_part", _RUN.episodes_per_part, "epsilon restarts every part (decays over its "
+                  "first half)", 1, 100_000),
+    ParameterSpec("eval_episodes", _RUN.eval_episodes, "episodes of eval and random", 0, 100_000),
+    ParameterSpec("max_steps", 0, f"step limit; 0 = 1000 in training, {EVAL_STEP_LIMIT} in evaluation (paper)",
+                  0, 1_000_000),
+    ParameterSpec("checkpoint", "", "weights to evaluate; '' = output_dir/checkpoint.pt"),
+    ParameterSpec("output_dir", "runs/default", "run folder: checkpoint, replay journal, CSV logs, summaries"),
+    ParameterSpec("seed", _RUN.seed, "run seed: training arenas (seed, episode) and the learner", 0, 2**31 - 1),
+    ParameterSpec("eval_seed", _RUN.eval_seed, f"evaluation arenas; -1 = seed + {EVAL_SEED_OFFSET}", -1, 2**31 - 1),
+    ParameterSpec("eval_epsilon", _RUN.eval_epsilon, "exploration in evaluation (0: greedy)", 0.0, 1.0),
+    ParameterSpec("shift", "", "eval: the simulator's shift (" + " | ".join(SHIFTS) + "), a comma-separated list "
+                  f"of them and '{NOMINAL}', or '{ALL_SHIFTS}' (nominal, then every shift): one evaluation each"),
+    ParameterSpec("reach_distance", TaskConfig().reach_distance, "m, success radius, centre to centre", 0.05, 1.0),
+    ParameterSpec("record", "light", "all | light (frames every frames_every-th training episode and in every "
+                  "evaluation) | eval_only | off", any_type=True),  # `-p record:=off` arrives as YAML false
+    ParameterSpec("frames_every", 25, "light: camera frames on every Nth training episode", 1, 1_000_000),
+    ParameterSpec("bag_dir", "", "bag folder; '' = bags/<run name>/<train|eval_N|random_N>"),
+    ParameterSpec("control_mode", _SIM_PROFILE["control_mode"], "lockstep | realtime (must match sim_node's mode)"),
+    ParameterSpec("control_period", _ENV.control_period, "s of sim time per action in realtime mode", 0.01, 10.0),
+    ParameterSpec("reset_mode", _SIM_PROFILE["reset_mode"], "service (sim_node builds each arena) | manual "
+                  "(a real robot: reset stops it and waits for a call of ~/episode_ready)"),
+    ParameterSpec("image_topic", _SIM_PROFILE["image_topic"], "camera frames: sensor_msgs/Image of any size in "
+                  "rgb8, bgr8, rgba8, bgra8, mono8, yuv422 or yuv422_yuy2"),
+    ParameterSpec("image_transport", _SIM_PROFILE["image_transport"], "raw | compressed "
+                  "(sensor_msgs/CompressedImage, JPEG or PNG, on image_topic/compressed)"),
+    ParameterSpec("camera_info_topic", _SIM_PROFILE["camera_info_topic"], "read once: a camera unlike the trained "
+                  "one is reported"),
+    ParameterSpec("odom_topic", _SIM_PROFILE["odom_topic"], "robot pose (nav_msgs/Odometry): ground truth or "
+                  "motion capture"),
+    ParameterSpec("victim_topic", _SIM_PROFILE["victim_topic"], "victim pose (geometry_msgs/PoseStamped)"),
+    ParameterSpec("command_topic", _SIM_PROFILE["command_topic"], "where commands go"),
+    ParameterSpec("command_type", _SIM_PROFILE["command_type"], " | ".join(COMMAND_TYPES) + " (wheels: "
+                  "Float64MultiArray [left, right] rad/s); '' = wheels on a wheel_velocities topic, else twist"),
+    ParameterSpec("wheel_radius", _SIM_PROFILE["wheel_radius"], "m, the driver's, for twist commands", 0.001, 1.0),
+    ParameterSpec("wheel_separation", _SIM_PROFILE["wheel_separation"], "m, the driver's, for twist commands",
+                  0.001, 1.0),
+    ParameterSpec("sync", _ENV.sync, "exact (image and poses of one stamp) | latest (each image with the newest "
+                  "poses); '' = exact in lockstep, latest in realtime"),
+    ParameterSpec("pose_max_age", _ENV.pose_max_age, "s, latest sync: the oldest robot pose an image is paired with",
+                  0.001, 60.0),
+    ParameterSpec("trained_horizontal_fov", _ENV.trained_horizontal_fov, "rad, the policy's camera: a robot camera "
+                  "unlike it is reported", 0.1, 3.0),
+    ParameterSpec("observation_timeout", _ENV.observation_timeout, "wall s before a step is given up (the "
+                  "episode is truncated, the transition not stored)", 0.01, 600.0),
+    ParameterSpec("observation_poll_period", _ENV.observation_poll_period, "wall s a step polls for its "
+                  "observation before it blocks (0 = block)", 0.0, 1.0),
+    ParameterSpec("image_width", _ENV.image_width, "px, the network's input (frames are cropped to its aspect and "
+                  "area-resized)", 17, 1280),
+    ParameterSpec("image_height", _ENV.image_height, "px, the network's input", 17, 960),
+)
+# Learner fields a parameter may override. The unset default lies outside the field's valid values
+# and keeps the preset's; any other value goes to DQNConfig, which refuses what it cannot take
+# (learning_rate 0, gamma -0.5) with a clear error.
+LEARNER_OVERRIDES: tuple[ParameterSpec, ...] = (
+    ParameterSpec("learning_starts", -1, "env steps before learning; -1 = the preset's", -1, 10_000_000),
+    ParameterSpec("gamma", -1.0, "discount factor; -1 = the preset's", -1.0, 1.0),
+    ParameterSpec("learning_rate", -1.0, "Adam step size; -1 = the preset's", -1.0, 1.0),
+    ParameterSpec("train_frequency", 0, "env steps per gradient step; 0 = the preset's", 0, 1000),
+    ParameterSpec("validation_episodes", -1, "greedy validation episodes after each part (model selection, "
+                  "best.pt); -1 = the preset's", -1, 100_000),
 )
 
 
@@ -102,105 +156,40 @@ class AgentNode(Node):
         """The first (with shift:=all, the nominal) run of this invocation."""
         return self.runs[0]
 
-    def _declare(self, name: str, default: Any, description: str, **descriptor: Any) -> Any:
-        """A read-only parameter; ``descriptor`` adds ranges or dynamic typing."""
-        return self.declare_parameter(name, default, ParameterDescriptor(description=description,
-                                                                         read_only=True, **descriptor)).value
-
     def _declare_parameters(self) -> tuple[list[RunConfig], RosEnvConfig, dict[str, Any]]:
-        d = RunConfig()
-        self.robot_profile = str(self._declare("robot_profile", "sar_sim", "whose topics and conventions: "
-                                               + " | ".join(ROBOT_PROFILES) + " (sets the defaults of "
-                                               + ", ".join(PROFILE_KEYS) + ")"))
+        self.robot_profile = str(declare(self, PARAMETERS[0]))
         robot = profile(self.robot_profile)
-        mode = self._declare("mode", d.mode, "train | eval | random")
-        preset = self._declare("preset", "paper", f"learner preset: {' | '.join(PRESETS)}")
-        experiment = str(self._declare("experiment", "", "a registered experiment instead of the preset: a name "
-                                       "in launch_scripts/experiments/ (relative to the working directory) or a "
-                                       "path to its YAML; '' = the preset"))
-        episodes = self._declare("episodes", d.episodes, "training episodes", **_int(0, 100_000))
-        per_part_ = self._declare("episodes_per_part", d.episodes_per_part, "epsilon restarts every part",
-                                  **_int(1, 100_000))
-        eval_episodes = self._declare("eval_episodes", d.eval_episodes, "evaluation episodes", **_int(0, 100_000))
-        max_steps = self._declare("max_steps", 0, "step limit; 0 = 1000 in train, 400 in eval/random",
-                                  **_int(0, 1_000_000))
-        checkpoint = self._declare("checkpoint", "", "checkpoint to evaluate (default: output_dir's)")
-        output_dir = self._declare("output_dir", "runs/default", "run folder: checkpoint, logs, bags")
-        seed = self._declare("seed", d.seed, "run seed: training arenas and learner", **_int(0, 2**31 - 1))
-        eval_seed = self._declare("eval_seed", d.eval_seed, "evaluation arenas; -1 = seed + 1000000",
-                                  **_int(-1, 2**31 - 1))
-        eval_epsilon = self._declare("eval_epsilon", d.eval_epsilon, "exploration in evaluation",
-                                     **_float(0.0, 1.0))
-        shift = str(self._declare("shift", "", "eval: the simulator's shift (" + " | ".join(SHIFTS) + "), a comma-"
-                                  f"separated list of them and '{NOMINAL}', or '{ALL_SHIFTS}' (nominal, then "
-                                  "every shift): one evaluation each; '' = nominal"))
-        shifts = shift_list(shift)
-        self.reach_distance = float(self._declare("reach_distance", TaskConfig().reach_distance,
-                                                  "m, success radius", **_float(0.05, 1.0)))
-        learner_overrides = {name: value for name, unset, description, value_range in LEARNER_OVERRIDES
-                             if (value := self._declare(name, unset, description, **value_range)) != unset}
-        # Dynamically typed: `-p record:=off` arrives as YAML boolean false.
-        record = self._declare("record", "light", "all | light (frames every frames_every-th training "
-                               "episode and all evaluation) | eval_only | off", dynamic_typing=True)
-        record = "off" if record is False else str(record)
-        frames_every = self._declare("frames_every", 25, "camera frames on every Nth training episode",
-                                     **_int(1, 1_000_000))
-        bag_dir = self._declare("bag_dir", "", "bag folder; '' = bags/<run name>/<train|eval_N|random_N>")
-        self.record_policy = RecordPolicy(mode=str(record), frames_every=int(frames_every))
-        e = RosEnvConfig()
-        control_mode = self._declare("control_mode", robot["control_mode"],
-                                     "lockstep | realtime (must match sim_node's mode)")
-        control_period = self._declare("control_period", e.control_period, "s per action in realtime mode",
-                                       **_float(0.01, 10.0))
-        reset_mode = self._declare("reset_mode", robot["reset_mode"], "service (sim_node builds each arena) | "
-                                   "manual (a real robot: reset waits for a call of ~/episode_ready)")
-        topics = {key: str(self._declare(key, robot[key], description)) for key, description in (
-            ("image_topic", "camera frames (sensor_msgs/Image, any size, rgb8 bgr8 rgba8 bgra8 mono8 yuv422)"),
-            ("image_transport", "raw | compressed (sensor_msgs/CompressedImage on image_topic/compressed)"),
-            ("camera_info_topic", "read once: a camera unlike the trained one is reported"),
-            ("odom_topic", "robot pose (nav_msgs/Odometry): ground truth or motion capture"),
-            ("victim_topic", "victim pose (geometry_msgs/PoseStamped)"),
-            ("command_topic", "where commands go"),
-            ("command_type", " | ".join(COMMAND_TYPES) + " (wheels: Float64MultiArray [left, right] rad/s); "
-             "'' = wheels on a wheel_velocities topic, else twist"))}
-        wheel_radius = self._declare("wheel_radius", robot["wheel_radius"], "m, the driver's, for twist commands",
-                                     **_float(0.001, 1.0))
-        wheel_separation = self._declare("wheel_separation", robot["wheel_separation"],
-                                         "m, the driver's, for twist commands", **_float(0.001, 1.0))
-        sync = self._declare("sync", e.sync, "exact (one stamp for image and poses) | latest (each image with the "
-                             "newest poses); '' = exact in lockstep, latest in realtime")
-        pose_max_age = self._declare("pose_max_age", e.pose_max_age, "s, latest sync: oldest robot pose taken",
-                                     **_float(0.001, 60.0))
-        fov = self._declare("trained_horizontal_fov", e.trained_horizontal_fov,
-                            "rad, the policy's camera: a robot camera unlike it is reported", **_float(0.1, 3.0))
-        timeout = self._declare("observation_timeout", e.observation_timeout, "s before a step is given up",
-                                **_float(0.01, 600.0))
-        poll = self._declare("observation_poll_period", e.observation_poll_period,
-                             "s a step polls for its observation before it blocks (0 = block)", **_float(0.0, 1.0))
-        width = self._declare("image_width", e.image_width, "px, the network's input (frames are cropped to its "
-                              "aspect and area-resized)", **_int(17, 1280))
-        height = self._declare("image_height", e.image_height, "px, the network's input", **_int(17, 960))
-        run = RunConfig(mode=str(mode), episodes=int(episodes), episodes_per_part=int(per_part_),
-                        eval_episodes=int(eval_episodes), max_steps=int(max_steps), seed=int(seed),
-                        eval_seed=int(eval_seed), eval_epsilon=float(eval_epsilon), output_dir=Path(output_dir),
-                        checkpoint=Path(checkpoint) if checkpoint else None, shift=shifts[0])
+        p = {spec.name: declare(self, spec, robot.get(spec.name)) for spec in PARAMETERS[1:]}
+        learner = {spec.name: value for spec in LEARNER_OVERRIDES if (value := declare(self, spec)) != spec.default}
+        shifts = shift_list(str(p["shift"]))
+        self.reach_distance = float(p["reach_distance"])
+        self.record_policy = RecordPolicy(mode="off" if p["record"] is False else str(p["record"]),
+                                          frames_every=int(p["frames_every"]))
+        run = RunConfig(mode=str(p["mode"]), episodes=int(p["episodes"]), episodes_per_part=int(p["episodes_per_part"]),
+                        eval_episodes=int(p["eval_episodes"]), max_steps=int(p["max_steps"]), seed=int(p["seed"]),
+                        eval_seed=int(p["eval_seed"]), eval_epsilon=float(p["eval_epsilon"]),
+                        output_dir=Path(p["output_dir"]), checkpoint=Path(p["checkpoint"]) if p["checkpoint"] else None,
+                        shift=shifts[0])
         runs = [replace(run, shift=name) for name in shifts]
-        env = RosEnvConfig(image_width=int(width), image_height=int(height), mode=str(control_mode),
-                           control_period=float(control_period), observation_timeout=float(timeout),
-                           observation_poll_period=float(poll), reset_mode=str(reset_mode),
-                           wheel_radius=float(wheel_radius), wheel_separation=float(wheel_separation),
-                           sync=str(sync), pose_max_age=float(pose_max_age), trained_horizontal_fov=float(fov),
-                           **topics)
-        overrides: dict[str, Any] = {"preset": str(preset), **({"experiment": experiment} if experiment else {}),
-                                     "seed": int(seed),
-                                     "image_shape": (int(height), int(width), 3),
-                                     "episodes_per_part": int(per_part_),
+        env = RosEnvConfig(
+            image_width=int(p["image_width"]), image_height=int(p["image_height"]), mode=str(p["control_mode"]),
+            control_period=float(p["control_period"]), observation_timeout=float(p["observation_timeout"]),
+            observation_poll_period=float(p["observation_poll_period"]), reset_mode=str(p["reset_mode"]),
+            wheel_radius=float(p["wheel_radius"]), wheel_separation=float(p["wheel_separation"]), sync=str(p["sync"]),
+            pose_max_age=float(p["pose_max_age"]), trained_horizontal_fov=float(p["trained_horizontal_fov"]),
+            **{key: str(p[key]) for key in ("image_topic", "image_transport", "camera_info_topic", "odom_topic",
+                                            "victim_topic", "command_topic", "command_type")})
+        per_part = int(p["episodes_per_part"])
+        overrides: dict[str, Any] = {"preset": str(p["preset"]),
+                                     **({"experiment": p["experiment"]} if p["experiment"] else {}),
+                                     "seed": int(p["seed"]), "image_shape": (int(p["image_height"]),
+                                                                           int(p["image_width"]), 3),
                                      # The paper decays epsilon over the first half of each part.
-                                     "epsilon_decay_episodes": int(per_part_) // 2,
-                                     **learner_overrides}
+                                     "episodes_per_part": per_part, "epsilon_decay_episodes": per_part // 2,
+                                     **learner}
         # One bag for the whole invocation; with several shifts its episodes say which they ran.
         stem = replace(run, shift="").run_stem + "_shifts" if len(runs) > 1 else run.run_stem
-        self.bag_folder = Path(bag_dir) if bag_dir else Path("bags") / run.output_dir.name / stem
+        self.bag_folder = Path(p["bag_dir"]) if p["bag_dir"] else Path("bags") / run.output_dir.name / stem
         return runs, env, overrides
 
     # --- hooks: live state for plots and recorders -------------------------------------------

@@ -18,13 +18,13 @@ None). No numpy arrays and no arbitrary objects, so a tampered file cannot run c
 from __future__ import annotations
 
 import copy
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+
+from sar_agent.atomic import leftover_temp_files, write_atomically
 
 CHECKPOINT_FILENAME = "checkpoint.pt"
 REPLAY_DIRNAME = "replay"
@@ -46,55 +46,20 @@ def latest_checkpoint(run_dir: Path) -> Path | None:
     return path if path.is_file() else None
 
 
-def fsync_path(path: Path) -> None:
-    """fsync a file's data, or a directory's entries (POSIX needs that for a rename to last).
-
-    The descriptor is opened and closed here, inside one try/finally: a Ctrl-C that lands just
-    after the close returned then propagates without a second close of a reused number.
-    """
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
-    """Write ``payload`` so that ``path`` is always either the old or the new checkpoint.
-
-    The temp file lives in the same directory so os.replace is an atomic rename on the
-    same filesystem; the data is fsynced before the rename and the directory after it,
-    so even SIGKILL or power loss can't leave a truncated ``path`` behind.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    tmp_path = Path(tmp_name)
-    try:
-        # Closed at once and never again: with the descriptor kept open across torch.save, a Ctrl-C
-        # arriving just after its close returned made the clean-up close it twice (EBADF in CI).
-        os.close(fd)
-        # torch.save gets the file name, not a Python file object: through a file object its C++
-        # writer calls back into Python, and a Ctrl-C landing in that callback comes out as a
-        # RuntimeError ("unexpected pos ...") instead of KeyboardInterrupt, i.e. as a failed run.
-        torch.save(payload, tmp_name)
-        fsync_path(tmp_path)
-        os.replace(tmp_path, path)
-    except BaseException:
-        tmp_path.unlink(missing_ok=True)
-        raise
-    fsync_path(path.parent)
+    """Write ``payload`` so that ``path`` is always either the old or the new checkpoint
+    (sar_agent.atomic: temp file, fsync, rename, fsync of the folder)."""
+    write_atomically(Path(path), lambda temp: torch.save(payload, str(temp)))
 
 
 def remove_interrupted_saves(path: Path) -> list[Path]:
     """Delete the hidden temp files of saves of ``path`` that never finished; returns them.
 
-    A kill between mkstemp and the clean-up of a failed save leaves ``.checkpoint.pt.*.tmp``
-    behind (up to one checkpoint's size each). They are never loaded; a run that starts again in
-    the same folder removes them, as the replay journal removes its own leftovers.
+    A kill between the temp file's creation and the clean-up of a failed save leaves
+    ``.checkpoint.pt.*.tmp`` behind (up to one checkpoint's size each). They are never loaded; a
+    run that starts again in the same folder removes them, as the replay journal removes its own.
     """
-    path = Path(path)
-    leftovers = sorted(path.parent.glob(f".{path.name}.*.tmp"))  # none if the folder does not exist
+    leftovers = leftover_temp_files(Path(path))  # none if the folder does not exist
     for leftover in leftovers:
         leftover.unlink(missing_ok=True)
     return leftovers

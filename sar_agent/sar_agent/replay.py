@@ -13,9 +13,7 @@ transitions back at exactly their original slots.
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -23,7 +21,8 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
-from sar_agent.checkpoint import fsync_path, generator_state, set_generator_state
+from sar_agent.atomic import TEMP_SUFFIX, fsync_path, write_bytes_atomically
+from sar_agent.checkpoint import generator_state, set_generator_state
 
 _STORAGE_FIELDS = ("observations", "next_observations", "actions", "rewards", "discounts")
 _SEGMENT_PATTERN = re.compile(r"^segment_(\d{6,})\.npz$")
@@ -203,22 +202,9 @@ class ReplayJournal:
 
     def _write_segment(self, buffer: ReplayBuffer, segment_id: int, start_total: int, end_total: int) -> None:
         slots = np.arange(start_total, end_total) % buffer.capacity
-        fd, tmp_name = tempfile.mkstemp(dir=self.directory, prefix=".segment.", suffix=".tmp")
-        tmp_path = Path(tmp_name)
-        try:
-            with os.fdopen(fd, "wb") as tmp_file:
-                np.savez_compressed(
-                    tmp_file,
-                    start_total=np.int64(start_total),
-                    end_total=np.int64(end_total),
-                    **{name: getattr(buffer, name)[slots] for name in _STORAGE_FIELDS},
-                )
-                tmp_file.flush()
-                os.fsync(tmp_file.fileno())
-            os.replace(tmp_path, self.segment_path(segment_id))
-        except BaseException:
-            tmp_path.unlink(missing_ok=True)
-            raise
+        write_bytes_atomically(self.segment_path(segment_id), lambda handle: np.savez_compressed(
+            handle, start_total=np.int64(start_total), end_total=np.int64(end_total),
+            **{name: getattr(buffer, name)[slots] for name in _STORAGE_FIELDS}))
 
     def restore(self, buffer: ReplayBuffer, state: dict[str, Any]) -> None:
         """Rebuild ``buffer`` byte-identically from its small state and the live segments."""
@@ -252,6 +238,6 @@ class ReplayJournal:
             match = _SEGMENT_PATTERN.match(path.name)
             if match and int(match.group(1)) not in referenced:
                 path.unlink()
-            elif path.name.startswith(".segment.") and path.name.endswith(".tmp"):
+            elif path.name.startswith(".segment_") and path.name.endswith(TEMP_SUFFIX):  # an unfinished write
                 path.unlink()
         fsync_path(self.directory)

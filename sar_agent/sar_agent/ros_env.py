@@ -36,11 +36,11 @@ from sar_agent.task import ACTIONS, EpisodeTracker, TaskConfig
 from sar_msgs_py import epuck, names, qos
 from sar_msgs_py.conversions import MessageError, compressed_image_to_input, image_to_input, pose_to_xy_yaw, \
     time_to_nanoseconds, twist_stamped, wheel_speeds_to_twist
-from sar_msgs_py.epuck import WheelSpeeds
+from sar_msgs_py.epuck import STOPPED, WheelSpeeds
+from sar_msgs_py.names import LOCKSTEP, REALTIME
 from sar_msgs_py.images import central_crop
 from sar_msgs_py.waiting import SubscriptionWaiter, WaiterOnlyGroup
 
-LOCKSTEP, REALTIME = "lockstep", "realtime"
 SERVICE_RESET_MODE, MANUAL_RESET_MODE = "service", "manual"
 # Command conventions: epuck_ros2 and sim_node take Twist; webots_ros2_epuck on Jazzy (its
 # diff_drive_controller) TwistStamped; a Webots-controller-style driver [left, right] rad/s.
@@ -51,7 +51,6 @@ RAW, COMPRESSED = "raw", "compressed"  # image_transport: image_topic, or image_
 # where the simulator stamps all three with its step). latest: each image with the newest poses
 # (a real robot, whose camera, driver and motion capture stamp on their own clocks).
 EXACT, LATEST = "exact", "latest"
-STOPPED = WheelSpeeds(0.0, 0.0)
 # Called with every message the env receives or sends, for a recorder: (topic, message, stamp_ns).
 MessageTap = Callable[[str, Any, int], None]
 

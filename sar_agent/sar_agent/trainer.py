@@ -7,9 +7,9 @@ the same on ``DirectEnv`` (in-process) and ``RosEnv`` (over the simulator's topi
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
-import os
 import time
 from collections import deque
 from dataclasses import asdict, dataclass, field, fields
@@ -18,6 +18,7 @@ from typing import Any, Callable, NamedTuple, Protocol
 
 import numpy as np
 
+from sar_agent.atomic import write_text_atomically
 from sar_agent.checkpoint import (generator_state, load_checkpoint, remove_interrupted_saves, save_checkpoint,
                                   set_generator_state)
 from sar_agent.dqn import DQNConfig, DQNLearner, epsilon_at, saved_config
@@ -201,15 +202,12 @@ def format_episode(record: EpisodeRecord, total: int, eta_seconds: float) -> str
 
 def write_episode_log(path: Path, records: list[EpisodeRecord]) -> None:
     """The whole CSV log, written atomically (a crash leaves the previous complete log)."""
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=[f.name for f in fields(EpisodeRecord)])
-        writer.writeheader()
-        for record in records:
-            writer.writerow(asdict(record))
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=[f.name for f in fields(EpisodeRecord)])
+    writer.writeheader()
+    for record in records:
+        writer.writerow(asdict(record))
+    write_text_atomically(path, text.getvalue())
 
 
 @dataclass
@@ -464,10 +462,8 @@ class Runner:
                 summary["best_validation_part"] = self.best_validation["part"]
         elif self.run.mode == EVAL:
             summary["checkpoint"] = str(self.run.checkpoint or self.run.output_dir / CHECKPOINT_NAME)
-        path = self.run.output_dir / f"{self.log_stem}_summary.json"
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(summary, indent=2, default=float))
-        os.replace(tmp, path)
+        write_text_atomically(self.run.output_dir / f"{self.log_stem}_summary.json",
+                              json.dumps(summary, indent=2, default=float))
         return summary
 
 

@@ -30,6 +30,9 @@ class WheelSpeeds:
     right: float
 
 
+STOPPED = WheelSpeeds(0.0, 0.0)  # the zero command: what a reset and the watchdog send
+
+
 def twist_to_wheels(linear_x: float, angular_z: float, *, wheel_radius: float = WHEEL_RADIUS,
                     axle_length: float = AXLE_LENGTH) -> WheelSpeeds:
     """Unicycle command (m/s, rad/s) to wheel speeds, as the epuck_ros2 driver computes them."""

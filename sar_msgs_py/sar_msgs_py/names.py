@@ -28,6 +28,10 @@ TOPIC_AGENT_STEP = "agent/step"  # diagnostic_msgs/msg/DiagnosticArray, one per 
 TOPIC_AGENT_EPISODE = "agent/episode"  # diagnostic_msgs/msg/DiagnosticArray, one per episode
 TOPIC_AGENT_STATUS = "agent/status"  # diagnostic_msgs/msg/DiagnosticArray, 1 Hz counters
 
+# How the world is stepped: lockstep (each command advances exactly one control period, then one
+# observation comes back) or realtime (the world runs on its own clock, as a real robot does).
+LOCKSTEP, REALTIME = "lockstep", "realtime"
+
 # Node names.
 SIM_NODE_NAME = "sar_sim"
 AGENT_NODE_NAME = "sar_agent"

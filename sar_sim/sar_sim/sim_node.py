@@ -15,7 +15,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import CallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -32,8 +32,10 @@ from visualization_msgs.msg import MarkerArray
 from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import MessageError, array_to_image, twist_to_wheel_speeds, \
     wheel_array_to_speeds
-from sar_msgs_py.epuck import WheelSpeeds
+from sar_msgs_py.epuck import STOPPED
+from sar_msgs_py.names import LOCKSTEP, REALTIME
 from sar_msgs_py.interrupts import InterruptOnce
+from sar_msgs_py.parameters import ParameterSpec, declare
 from sar_msgs_py.waiting import SubscriptionWaiter, WaiterOnlyGroup
 from sar_sim import ros_conversions as convert
 from sar_sim.arena import generate_arena
@@ -42,25 +44,6 @@ from sar_sim.config import ArenaConfig, SimConfig
 from sar_sim.randomization import RANDOMIZATIONS, SHIFTS, RandomizationConfig
 from sar_sim.world import World, appearance_for
 
-LOCKSTEP, REALTIME = "lockstep", "realtime"
-STOPPED = WheelSpeeds(0.0, 0.0)
-# Parameters that may change while the node runs (the agent sets them before each reset); the
-# rest shape the world and are read-only.
-DYNAMIC_PARAMETERS = {"seed", "arena_index", "randomization", "shift"}
-# The randomize.* parameters: RandomizationConfig fields and their descriptions.
-RANDOMIZE_PARAMETERS: dict[str, str] = {
-    "light_direction_jitter": "rad: light azimuth within +-x, elevation within +-x/2 of nominal, per arena",
-    "ambient_scale": "[low, high]: ambient light times U(low, high), per arena",
-    "diffuse_scale": "[low, high]: diffuse light times U(low, high), per arena",
-    "colour_jitter": "each surface's RGB (0-1) moves by U(-x, x), per arena",
-    "render_scales": "render at k x the camera size and area-resize, k drawn per arena from this list",
-    "blur_sigma": "[low, high] px of Gaussian blur, per arena",
-    "brightness_jitter": "grey levels: each frame offset by U(-x, x)",
-    "contrast_jitter": "each frame scaled about mid-grey by U(1 - x, 1 + x)",
-    "pixel_noise": "[low, high] grey levels of per-pixel Gaussian noise std, drawn per arena",
-    "latency": "[low, high] s before a command reaches the wheels, per arena",
-    "wheel_noise": "relative std of each wheel's speed, per command",
-}
 # Lockstep loop: how long one wait blocks (Ctrl-C is polled in between) and how often the executor
 # gets a turn for what the waiter does not watch (the status timer); service requests wake it at once.
 COMMAND_WAIT_SEC = 0.05
@@ -87,12 +70,52 @@ class SimNodeConfig:
             raise ValueError(f"command_poll_period must be in [0, {COMMAND_WAIT_SEC}] s")
 
 
-def _int_range(low: int, high: int) -> list[IntegerRange]:
-    return [IntegerRange(from_value=low, to_value=high, step=1)]
-
-
-def _float_range(low: float, high: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
+_SIM, _ARENA, _NODE, _RANDOM = SimConfig(), ArenaConfig(), SimNodeConfig(), RandomizationConfig()
+# Every parameter of sim_node (docs/parameters.md is generated from this table). Only seed,
+# arena_index, randomization and shift may change while it runs: the agent sets them before each
+# reset; the rest shape the world.
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("seed", 0, "arena sequence seed; arena k is a pure function of (seed, k)", 0, 2**31 - 1,
+                  dynamic=True),
+    ParameterSpec("arena_index", -1, "arena built by the next reset; -1 = the one after the last", -1, 2**31 - 1,
+                  dynamic=True),
+    ParameterSpec("randomization", "", "named randomization for the next resets (" + " | ".join(RANDOMIZATIONS)
+                  + "); '' = the randomize.* parameters", dynamic=True),
+    ParameterSpec("shift", "", "evaluation shift for the next resets (" + " | ".join(SHIFTS) + "); '' = none",
+                  dynamic=True),
+    ParameterSpec("mode", _NODE.mode, "lockstep: each command advances one control_period, then one "
+                  "observation; realtime: a free-running timer at real_time_factor"),
+    ParameterSpec("control_period", _SIM.control_period, "s of sim time one command lasts (lockstep)", 0.01, 10.0),
+    ParameterSpec("real_time_factor", _NODE.real_time_factor, "realtime: sim s per wall s", 0.01, 100.0),
+    ParameterSpec("camera_hz", _NODE.camera_hz, "realtime: frames per sim s", 0.5, 120.0),
+    ParameterSpec("image_width", _SIM.image_width, "camera px (the Webots e-puck's 52; the agent resizes any size)",
+                  8, 1280),
+    ParameterSpec("image_height", _SIM.image_height, "camera px", 6, 960),
+    ParameterSpec("horizontal_fov", _SIM.horizontal_fov, "rad, camera field of view", 0.1, 3.0),
+    ParameterSpec("num_obstacles", _ARENA.num_obstacles, "boxes in the arena", 0, 200),
+    ParameterSpec("physics_hz", _SIM.physics_hz, "physics steps per sim s", 30, 2000),
+    ParameterSpec("dynamic_obstacles", _SIM.dynamic_obstacles, "boxes can be pushed (0.2 kg)"),
+    ParameterSpec("command_poll_period", _NODE.command_poll_period, "lockstep: wall s to poll for the next "
+                  "command after a step before blocking (0 = always block; an idle node never polls)",
+                  0.0, COMMAND_WAIT_SEC),
+    ParameterSpec("distinct_wall_colours", _SIM.distinct_wall_colours,
+                  "one colour per wall (a heading cue); false = all grey"),
+    # Domain randomization (sar_sim.randomization), drawn per arena from its own seed stream; off.
+    *(ParameterSpec(f"randomize.{name}", getattr(_RANDOM, name), description,
+                    any_type=isinstance(getattr(_RANDOM, name), tuple))  # [0, 4] arrives as integers
+      for name, description in (
+          ("light_direction_jitter", "rad: light azimuth within +-x, elevation within +-x/2 of nominal, per arena"),
+          ("ambient_scale", "[low, high]: ambient light times U(low, high), per arena"),
+          ("diffuse_scale", "[low, high]: diffuse light times U(low, high), per arena"),
+          ("colour_jitter", "each surface's RGB (0-1) moves by U(-x, x), per arena"),
+          ("render_scales", "render at k x the camera size and area-resize, k drawn per arena from this list"),
+          ("blur_sigma", "[low, high] px of Gaussian blur, per arena"),
+          ("brightness_jitter", "grey levels: each frame offset by U(-x, x)"),
+          ("contrast_jitter", "each frame scaled about mid-grey by U(1 - x, 1 + x)"),
+          ("pixel_noise", "[low, high] grey levels of per-pixel Gaussian noise std, drawn per arena"),
+          ("latency", "[low, high] s before a command reaches the wheels, per arena"),
+          ("wheel_noise", "relative std of each wheel's speed, per command"))),
+)
 
 
 class SimNode(Node):
@@ -124,63 +147,25 @@ class SimNode(Node):
             f"{self.sim_config.image_height} obstacles={self.sim_config.arena.num_obstacles}")
 
     # --- parameters ------------------------------------------------------------------------
-    def _declare(self, name: str, default: object, description: str, **ranges: object) -> object:
-        descriptor = ParameterDescriptor(description=description, read_only=name not in DYNAMIC_PARAMETERS,
-                                         **ranges)
-        return self.declare_parameter(name, default, descriptor).value
-
     def _declare_parameters(self) -> tuple[SimConfig, SimNodeConfig]:
-        defaults, arena, node_defaults = SimConfig(), ArenaConfig(), SimNodeConfig()
-        self._declare("seed", 0, "arena sequence seed; arena k is a pure function of (seed, k)",
-                      integer_range=_int_range(0, 2**31 - 1))
-        self._declare("arena_index", -1, "arena built by the next reset; -1 = the one after the last",
-                      integer_range=_int_range(-1, 2**31 - 1))
-        mode = self._declare("mode", node_defaults.mode, "lockstep: one control period per command; "
-                             "realtime: free-running at real_time_factor")
-        control_period = self._declare("control_period", defaults.control_period, "s per command (lockstep)",
-                                       floating_point_range=_float_range(0.01, 10.0))
-        rtf = self._declare("real_time_factor", node_defaults.real_time_factor, "sim s per wall s (realtime)",
-                            floating_point_range=_float_range(0.01, 100.0))
-        camera_hz = self._declare("camera_hz", node_defaults.camera_hz, "frames per sim s (realtime)",
-                                  floating_point_range=_float_range(0.5, 120.0))
-        width = self._declare("image_width", defaults.image_width, "px", integer_range=_int_range(8, 1280))
-        height = self._declare("image_height", defaults.image_height, "px", integer_range=_int_range(6, 960))
-        fov = self._declare("horizontal_fov", defaults.horizontal_fov, "rad",
-                            floating_point_range=_float_range(0.1, 3.0))
-        obstacles = self._declare("num_obstacles", arena.num_obstacles, "boxes in the arena",
-                                  integer_range=_int_range(0, 200))
-        physics_hz = self._declare("physics_hz", defaults.physics_hz, "physics steps per sim s",
-                                   integer_range=_int_range(30, 2000))
-        dynamic = self._declare("dynamic_obstacles", defaults.dynamic_obstacles, "boxes can be pushed")
-        poll = self._declare("command_poll_period", node_defaults.command_poll_period,
-                             "lockstep: wall s to poll for the next command after a step before blocking",
-                             floating_point_range=_float_range(0.0, COMMAND_WAIT_SEC))
-        distinct = self._declare("distinct_wall_colours", defaults.distinct_wall_colours,
-                                 "one colour per wall (a heading cue); false = all grey")
-        self._declare("randomization", "", "named randomization for the next resets (" + " | ".join(RANDOMIZATIONS)
-                      + "); '' = the randomize.* parameters")
-        self._declare("shift", "", "evaluation shift for the next resets (" + " | ".join(SHIFTS) + "); '' = none")
-        sim_config = SimConfig(control_period=float(control_period), physics_hz=int(physics_hz),
-                               image_width=int(width), image_height=int(height), horizontal_fov=float(fov),
-                               dynamic_obstacles=bool(dynamic), distinct_wall_colours=bool(distinct),
-                               arena=replace(arena, num_obstacles=int(obstacles)),
-                               randomization=self._declare_randomization())
-        node_config = SimNodeConfig(mode=str(mode), real_time_factor=float(rtf), camera_hz=float(camera_hz),
-                                    command_poll_period=float(poll))
+        p = {spec.name: declare(self, spec) for spec in PARAMETERS}
+        prefix = "randomize."
+        randomization = {name[len(prefix):]: value for name, value in p.items() if name.startswith(prefix)}
+        for name, value in randomization.items():
+            default = getattr(_RANDOM, name)
+            randomization[name] = tuple(type(default[0])(v) for v in value) if isinstance(default, tuple) \
+                else type(default)(value)
+        sim_config = SimConfig(control_period=float(p["control_period"]), physics_hz=int(p["physics_hz"]),
+                               image_width=int(p["image_width"]), image_height=int(p["image_height"]),
+                               horizontal_fov=float(p["horizontal_fov"]),
+                               dynamic_obstacles=bool(p["dynamic_obstacles"]),
+                               distinct_wall_colours=bool(p["distinct_wall_colours"]),
+                               arena=replace(_ARENA, num_obstacles=int(p["num_obstacles"])),
+                               randomization=RandomizationConfig(**randomization))
+        node_config = SimNodeConfig(mode=str(p["mode"]), real_time_factor=float(p["real_time_factor"]),
+                                    camera_hz=float(p["camera_hz"]),
+                                    command_poll_period=float(p["command_poll_period"]))
         return sim_config, node_config
-
-    def _declare_randomization(self) -> RandomizationConfig:
-        """randomize.<field> parameters onto RandomizationConfig (off by default: today's world)."""
-        defaults = RandomizationConfig()
-        values = {}
-        for name, description in RANDOMIZE_PARAMETERS.items():
-            default = getattr(defaults, name)
-            if isinstance(default, tuple):  # [0, 4] arrives as integers, [0.0, 4.0] as doubles: take either
-                value = self._declare(f"randomize.{name}", list(default), description, dynamic_typing=True)
-                values[name] = tuple(type(default[0])(v) for v in value)
-            else:
-                values[name] = type(default)(self._declare(f"randomize.{name}", default, description))
-        return RandomizationConfig(**values)
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         known = {"randomization": RANDOMIZATIONS, "shift": SHIFTS}

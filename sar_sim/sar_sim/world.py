@@ -16,7 +16,7 @@ import numpy as np
 import pybullet as pb
 
 from sar_msgs_py import epuck
-from sar_msgs_py.epuck import WheelSpeeds
+from sar_msgs_py.epuck import STOPPED, WheelSpeeds
 from sar_sim.arena import ArenaLayout
 from sar_sim.camera import vertical_fov
 from sar_sim.config import SimConfig
@@ -97,7 +97,7 @@ class World:
         self.layout = layout
         # One settling period with the wheels stopped: the robot comes to rest on the floor, and the
         # first observation of the new arena gets a sim-time stamp of its own.
-        self.step(WheelSpeeds(0.0, 0.0))
+        self.step(STOPPED)
 
     def close(self) -> None:
         if self._client >= 0:
@@ -150,7 +150,7 @@ class World:
         wheels = (joints["left_wheel_joint"], joints["right_wheel_joint"])
         for wheel in wheels:
             pb.changeDynamics(robot, wheel, lateralFriction=1.0, physicsClientId=cid)
-        self._apply_wheels(WheelSpeeds(0.0, 0.0), wheels, robot)
+        self._apply_wheels(STOPPED, wheels, robot)
         return wheels
 
     def _apply_wheels(self, speeds: WheelSpeeds, wheels: tuple[int, int], robot: int) -> None:

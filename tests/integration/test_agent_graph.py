@@ -532,7 +532,7 @@ def agent_parameters(cwd: Path, *ros_args: str) -> tuple[dict, set[str]]:
 
 
 def test_learner_parameters_override_the_preset_only_when_set(tmp_path: Path) -> None:
-    learner_fields = {name for name, *_ in LEARNER_OVERRIDES}
+    learner_fields = {spec.name for spec in LEARNER_OVERRIDES}
     assert learner_fields == {"learning_starts", "gamma", "learning_rate", "train_frequency", "validation_episodes"}
     unset = probe_agent_node(tmp_path)["overrides"]  # the node's own fields, no learner field
     assert set(unset) == {"preset", "seed", "image_shape", "episodes_per_part", "epsilon_decay_episodes"}, unset

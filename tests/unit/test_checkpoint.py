@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import torch
 
-from sar_agent import checkpoint
+from sar_agent import atomic, checkpoint
 from sar_agent.checkpoint import (
     checkpoint_path,
     generator_state,
@@ -69,7 +69,7 @@ def test_failed_replace_keeps_old_checkpoint(tmp_path: Path, monkeypatch: pytest
     def crash(*_args: Any) -> None:
         raise OSError("simulated crash before rename")
 
-    monkeypatch.setattr(checkpoint.os, "replace", crash)
+    monkeypatch.setattr(atomic.os, "replace", crash)
     with pytest.raises(OSError, match="simulated"):
         save_checkpoint(path, {"episode": 4})
     assert load_checkpoint(path)["episode"] == 3
@@ -147,7 +147,7 @@ def test_ctrl_c_just_after_a_close_never_closes_twice_nor_leaves_a_temp_file(
         if len(closes) == interrupted_close:
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(checkpoint.os, "close", close_then_interrupt)
+    monkeypatch.setattr(atomic.os, "close", close_then_interrupt)
     with pytest.raises(KeyboardInterrupt):  # not OSError(EBADF) from closing the same number again
         save_checkpoint(path, {"generation": torch.tensor(2)})
     monkeypatch.undo()
@@ -159,8 +159,8 @@ def test_ctrl_c_just_after_a_close_never_closes_twice_nor_leaves_a_temp_file(
 def test_replace_happens_only_after_fsync(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     events: list[str] = []
     real_fsync, real_replace = os.fsync, os.replace
-    monkeypatch.setattr(checkpoint.os, "fsync", lambda fd: (events.append("fsync"), real_fsync(fd))[1])
-    monkeypatch.setattr(checkpoint.os, "replace", lambda a, b: (events.append("replace"), real_replace(a, b))[1])
+    monkeypatch.setattr(atomic.os, "fsync", lambda fd: (events.append("fsync"), real_fsync(fd))[1])
+    monkeypatch.setattr(atomic.os, "replace", lambda a, b: (events.append("replace"), real_replace(a, b))[1])
     save_checkpoint(tmp_path / "checkpoint.pt", good_payload())
     assert events == ["fsync", "replace", "fsync"]  # file data, rename, directory entry
 

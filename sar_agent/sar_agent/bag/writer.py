@@ -30,6 +30,8 @@ from mcap.writer import CompressionType, Writer as McapWriter
 
 from sar_msgs_py import names
 
+from sar_agent.atomic import write_text_atomically
+
 from . import msg_defs
 from .common import (
     HASH_KEY, MESSAGE_ENCODING, METADATA_FILE, METADATA_KEY, METADATA_VERSION, PROFILE,
@@ -511,7 +513,7 @@ class BagWriter:
     def _write_metadata(self) -> None:
         folder = self._require_folder()
         text = _dump_yaml(self._metadata())
-        _atomic_write(folder / METADATA_FILE, text, self.config.fsync)
+        write_text_atomically(folder / METADATA_FILE, text, self.config.fsync)
 
     def _load_existing(self, folder: Path) -> None:
         meta_path = folder / METADATA_FILE
@@ -544,20 +546,3 @@ class BagWriter:
         self._custom.update({str(k): str(v) for k, v in custom.items()})
         for stats in self._files:
             stats.label = str(labels.get(stats.path, ""))
-
-
-def _atomic_write(path: Path, text: str, fsync: bool) -> None:
-    """temp file + fsync + os.replace (+ fsync of the folder): never a half-written file."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", encoding="utf-8") as handle:
-        handle.write(text)
-        handle.flush()
-        if fsync:
-            os.fsync(handle.fileno())
-    os.replace(tmp, path)
-    if fsync:
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
