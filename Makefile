@@ -31,6 +31,7 @@ demo: install
 	bash launch_scripts/demo.sh
 
 test: install
+	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q
 
 benchmark: install

@@ -26,9 +26,9 @@ from pathlib import Path
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
 
-from sar_agent.presets import make_config  # noqa: E402
 from sar_agent.envs import DirectEnv  # noqa: E402
-from sar_agent.trainer import Runner, RunConfig  # noqa: E402
+from sar_agent.presets import make_config  # noqa: E402
+from sar_agent.trainer import RunConfig, Runner  # noqa: E402
 
 LEARNING_STARTS = 64  # early, so nearly every measured step pays for learning as in a real run
 

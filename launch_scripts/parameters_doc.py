@@ -13,7 +13,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from sar_agent.agent_node import LEARNER_OVERRIDES, PARAMETERS as AGENT_PARAMETERS
+from sar_agent.agent_node import LEARNER_OVERRIDES
+from sar_agent.agent_node import PARAMETERS as AGENT_PARAMETERS
 from sar_agent.profiles import PROFILE_KEYS, ROBOT_PROFILES
 from sar_msgs_py.parameters import markdown_table
 from sar_sim.sim_node import PARAMETERS as SIM_PARAMETERS

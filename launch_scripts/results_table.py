@@ -3,7 +3,7 @@
 
     .venv/bin/python launch_scripts/results_table.py runs/paper runs/paper_seed{1,2} runs/strong runs/strong_seed{1,2}
     .venv/bin/python launch_scripts/results_table.py --shifts runs/strong runs/strong_dr ...   # the shift suite
-    .venv/bin/python launch_scripts/results_table.py --runs runs/strong ...                  # every evaluation of every run
+    .venv/bin/python launch_scripts/results_table.py --runs runs/strong ...   # every evaluation of every run
 
 A configuration is a run folder's name without its `_seedN` suffix (runs/strong_seed1 is `strong`,
 seed 1). The headline table gives, per configuration, the default seed's greedy evaluation on the

@@ -12,8 +12,8 @@ import sys
 from pathlib import Path
 
 from sar_agent.dqn import DQNConfig
-from sar_agent.presets import make_config
 from sar_agent.envs import DirectEnv
+from sar_agent.presets import make_config
 from sar_agent.trainer import EpisodeRecord, NoHooks, RunConfig, Runner, StepRecord
 
 EPISODES_PER_PART = 4

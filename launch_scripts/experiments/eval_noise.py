@@ -22,9 +22,10 @@ import csv
 import sys
 from pathlib import Path
 
-from replays import OutcomeSpread, WheelNoiseEnv, replay_episode
 from sar_agent.presets import make_config
 from sar_agent.trainer import CHECKPOINT_NAME, EVAL, EVAL_SEED_OFFSET, RunConfig, learner_from_checkpoint
+
+from replays import OutcomeSpread, WheelNoiseEnv, replay_episode
 
 # Replica r, arena i is reset with seed r * SEED_STRIDE + i: every (replica, arena) has its own
 # perturbation, reproducible, and a rerun with more replicas or arenas keeps the ones before.

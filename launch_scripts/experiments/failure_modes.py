@@ -16,11 +16,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from failures import REACHED, count_modes
-from replays import replay_episode
 from sar_agent.envs import DirectEnv
 from sar_agent.presets import make_config
 from sar_agent.trainer import CHECKPOINT_NAME, EVAL_SEED_OFFSET, learner_from_checkpoint
+
+from failures import REACHED, count_modes
+from replays import replay_episode
 
 
 def main(argv: list[str]) -> int:

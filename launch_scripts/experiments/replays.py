@@ -8,18 +8,16 @@ decided by chaotic contacts rather than by the weights.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
-import math
-
-from failures import REACHED, classify_episode
 from sar_agent.dqn import DQNLearner
 from sar_agent.envs import DirectEnv
 from sar_agent.task import stalled
 from sar_agent.trainer import EVAL_STEP_LIMIT, FrameStack
 from sar_msgs_py.epuck import WheelSpeeds
 
+from failures import REACHED, classify_episode
 
 
 class WheelNoiseEnv(DirectEnv):

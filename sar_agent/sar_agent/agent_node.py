@@ -25,9 +25,9 @@ from sar_agent.presets import PRESETS, learner_config
 from sar_agent.profiles import PROFILE_KEYS, ROBOT_PROFILES, SIM_TIME_PROFILES, profile
 from sar_agent.recording import EpisodeRecorder
 from sar_agent.ros_env import COMMAND_TYPES, RosEnv, RosEnvConfig, publish, recorded_topics
-from sar_agent.task import TaskConfig
 from sar_agent.tables import summarize, table1, table1_cells, table2_cells, text
-from sar_agent.trainer import EVAL_SEED_OFFSET, EVAL_STEP_LIMIT, EpisodeRecord, Runner, RunConfig, StepRecord
+from sar_agent.task import TaskConfig
+from sar_agent.trainer import EVAL_SEED_OFFSET, EVAL_STEP_LIMIT, EpisodeRecord, RunConfig, Runner, StepRecord
 from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import seconds_to_time
 from sar_msgs_py.interrupts import InterruptOnce

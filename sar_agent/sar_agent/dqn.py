@@ -161,7 +161,8 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
     check(cfg.learning_rate > 0, f"learning_rate must be > 0, got {cfg.learning_rate}")
     check(cfg.adam_eps > 0, f"adam_eps must be > 0, got {cfg.adam_eps}")
     check(cfg.batch_size >= 1, f"batch_size must be >= 1, got {cfg.batch_size}")
-    check(cfg.buffer_size >= cfg.batch_size, f"buffer_size ({cfg.buffer_size}) must be >= batch_size ({cfg.batch_size})")
+    check(cfg.buffer_size >= cfg.batch_size,
+          f"buffer_size ({cfg.buffer_size}) must be >= batch_size ({cfg.batch_size})")
     check(cfg.learning_starts >= 0, f"learning_starts must be >= 0, got {cfg.learning_starts}")
     check(cfg.train_frequency >= 1, f"train_frequency must be >= 1, got {cfg.train_frequency}")
     check(cfg.target_update_interval >= 1, f"target_update_interval must be >= 1, got {cfg.target_update_interval}")

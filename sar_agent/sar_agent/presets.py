@@ -11,10 +11,11 @@ complete learner fields. ``-p experiment:=<name or path>`` trains one.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 

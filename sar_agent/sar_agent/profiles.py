@@ -8,8 +8,9 @@ ros2_control.yml, epuck_world.wbt; webots_ros2_driver's Ros2Camera.cpp) for the 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 from sar_msgs_py import epuck, names
 

@@ -13,8 +13,9 @@ import re
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -34,11 +35,18 @@ from visualization_msgs.msg import MarkerArray
 from sar_agent.envs import ArenaSequence, appearance_options, observation_space, task_for_episode
 from sar_agent.task import ACTIONS, EpisodeTracker, TaskConfig
 from sar_msgs_py import epuck, names, qos
-from sar_msgs_py.conversions import MessageError, compressed_image_to_input, image_to_input, pose_to_xy_yaw, \
-    time_to_nanoseconds, twist_stamped, wheel_speeds_to_twist
+from sar_msgs_py.conversions import (
+    MessageError,
+    compressed_image_to_input,
+    image_to_input,
+    pose_to_xy_yaw,
+    time_to_nanoseconds,
+    twist_stamped,
+    wheel_speeds_to_twist,
+)
 from sar_msgs_py.epuck import STOPPED, WheelSpeeds
-from sar_msgs_py.names import LOCKSTEP, REALTIME
 from sar_msgs_py.images import central_crop
+from sar_msgs_py.names import LOCKSTEP, REALTIME
 from sar_msgs_py.waiting import SubscriptionWaiter, WaiterOnlyGroup
 
 SERVICE_RESET_MODE, MANUAL_RESET_MODE = "service", "manual"

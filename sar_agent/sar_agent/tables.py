@@ -8,7 +8,8 @@ the trainer's ``EpisodeRecord``, or ``bag_report``'s episode rebuilt from a bag.
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, Protocol, Sequence
+from collections.abc import Iterable, Sequence
+from typing import Any, Protocol
 
 # Abdeh et al. 2021: Table 1 (success rate %, minimum steps per training part of 50 episodes) and
 # Table 2 (40 evaluation episodes); their random agent never reached the victim in 400 steps.

@@ -12,15 +12,21 @@ import json
 import math
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any, Callable, NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
 from sar_agent.atomic import write_text_atomically
-from sar_agent.checkpoint import (generator_state, load_checkpoint, remove_interrupted_saves, save_checkpoint,
-                                  set_generator_state)
+from sar_agent.checkpoint import (
+    generator_state,
+    load_checkpoint,
+    remove_interrupted_saves,
+    save_checkpoint,
+    set_generator_state,
+)
 from sar_agent.dqn import DQNConfig, DQNLearner, epsilon_at, saved_config
 from sar_agent.replay import ReplayJournal
 from sar_agent.tables import number, rate, summarize, table1

@@ -14,8 +14,15 @@ from geometry_msgs.msg import Pose, Twist, TwistStamped
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Float64MultiArray
 
-from sar_msgs_py.epuck import AXLE_LENGTH, MAX_WHEEL_SPEED, WHEEL_RADIUS, WheelSpeeds, \
-    clip_wheel_speeds, twist_to_wheels, wheels_to_twist
+from sar_msgs_py.epuck import (
+    AXLE_LENGTH,
+    MAX_WHEEL_SPEED,
+    WHEEL_RADIUS,
+    WheelSpeeds,
+    clip_wheel_speeds,
+    twist_to_wheels,
+    wheels_to_twist,
+)
 from sar_msgs_py.images import RGB8, ImageDecodeError, decode, decode_compressed, decode_fitted, fit
 
 

@@ -138,7 +138,8 @@ def _yuv422_to_rgb(pairs: np.ndarray, offsets: tuple[int, int, int, int]) -> np.
 
 def decode_compressed(data: bytes | bytearray | memoryview) -> np.ndarray:
     """A ``sensor_msgs/CompressedImage`` payload (JPEG or PNG) to HxWx3 uint8 RGB, with Pillow."""
-    from PIL import Image as PilImage, UnidentifiedImageError  # only robots that send compressed frames need it
+    from PIL import Image as PilImage  # only robots that send compressed frames need it
+    from PIL import UnidentifiedImageError
 
     try:
         with PilImage.open(io.BytesIO(bytes(data))) as image:

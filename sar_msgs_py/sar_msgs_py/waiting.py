@@ -17,7 +17,8 @@ waiter can also watch services, so a request wakes the loop and gets an executor
 from __future__ import annotations
 
 import time
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.context import Context

@@ -8,13 +8,14 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Callable
 
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import CallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -25,16 +26,13 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-from geometry_msgs.msg import PoseStamped
-from nav_msgs.msg import Odometry
 from visualization_msgs.msg import MarkerArray
 
 from sar_msgs_py import names, qos
-from sar_msgs_py.conversions import MessageError, array_to_image, twist_to_wheel_speeds, \
-    wheel_array_to_speeds
+from sar_msgs_py.conversions import MessageError, array_to_image, twist_to_wheel_speeds, wheel_array_to_speeds
 from sar_msgs_py.epuck import STOPPED
-from sar_msgs_py.names import LOCKSTEP, REALTIME
 from sar_msgs_py.interrupts import InterruptOnce
+from sar_msgs_py.names import LOCKSTEP, REALTIME
 from sar_msgs_py.parameters import ParameterSpec, declare
 from sar_msgs_py.waiting import SubscriptionWaiter, WaiterOnlyGroup
 from sar_sim import ros_conversions as convert

@@ -20,8 +20,16 @@ from sar_msgs_py.epuck import STOPPED, WheelSpeeds
 from sar_sim.arena import ArenaLayout
 from sar_sim.camera import vertical_fov
 from sar_sim.config import SimConfig
-from sar_sim.randomization import Appearance, RandomizationConfig, apply_shift, camera_image, draw_appearance, \
-    frame_rng, motion_rng, nominal_appearance
+from sar_sim.randomization import (
+    Appearance,
+    RandomizationConfig,
+    apply_shift,
+    camera_image,
+    draw_appearance,
+    frame_rng,
+    motion_rng,
+    nominal_appearance,
+)
 
 AXLE_HEIGHT = epuck.WHEEL_RADIUS  # base_link sits on the wheel axle
 

@@ -21,8 +21,8 @@ import threading
 import time
 import warnings
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 import pytest
@@ -39,19 +39,20 @@ from rclpy.parameter import parameter_value_to_python
 from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 
-from parameters import flatten
-from rosgraph import ros_graph
 from sar_agent.agent_node import LEARNER_OVERRIDES
-from sar_agent.profiles import PROFILE_KEYS
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import DQNLearner
-from sar_agent.presets import learner_config, make_config
 from sar_agent.envs import DirectEnv
+from sar_agent.presets import learner_config
+from sar_agent.profiles import PROFILE_KEYS
 from sar_agent.replay import ReplayJournal
 from sar_agent.ros_env import RosEnv, RosEnvConfig, publish
 from sar_agent.trainer import EVAL_SEED_OFFSET, config_from_state
 from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import array_to_image, seconds_to_time, yaw_to_quaternion
+
+from parameters import flatten
+from rosgraph import ros_graph
 
 pytestmark = pytest.mark.ros
 

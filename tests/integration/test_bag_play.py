@@ -20,8 +20,9 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
-import bagtools  # noqa: E402
 from sar_agent.bag.reader import read_all  # noqa: E402
+
+import bagtools  # noqa: E402
 
 pytestmark = pytest.mark.ros
 ROOT = Path(__file__).resolve().parents[2]

@@ -20,14 +20,15 @@ from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from robots import EPUCK2_MAX_WHEEL_SPEED, FakeEpuck2, FakeRobot, FakeWebotsEpuck, stamp_ns
-from rosgraph import ros_graph
 from sar_agent.bag.reader import bag_topics
 from sar_agent.checkpoint import save_checkpoint
 from sar_agent.dqn import DQNLearner
 from sar_agent.presets import make_config
 from sar_agent.task import ACTIONS
 from sar_msgs_py.epuck import WheelSpeeds
+
+from robots import EPUCK2_MAX_WHEEL_SPEED, FakeEpuck2, FakeRobot, FakeWebotsEpuck, stamp_ns
+from rosgraph import ros_graph
 
 pytestmark = pytest.mark.ros
 
@@ -48,9 +49,7 @@ def operate(robot: FakeRobot, agent: subprocess.Popen, stop: threading.Event) ->
     client = robot.node.create_client(Trigger, "/sar_agent/episode_ready")
     while not stop.is_set() and agent.poll() is None:
         if client.wait_for_service(timeout_sec=0.2):
-            done = threading.Event()
-            client.call_async(Trigger.Request()).add_done_callback(lambda _f: done.set())
-            done.wait(2.0)
+            client.call(Trigger.Request(), timeout_sec=2.0)
         time.sleep(0.3)
 
 

@@ -15,14 +15,13 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pytest
-import yaml
-
 import rclpy
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
@@ -36,12 +35,13 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
-from parameters import flatten
-from rosgraph import spin_until
 from sar_msgs_py import epuck
 from sar_msgs_py.conversions import image_to_array, time_to_nanoseconds
 from sar_sim.arena import generate_arena
 from sar_sim.config import ArenaConfig, SimConfig
+
+from parameters import flatten
+from rosgraph import spin_until
 
 pytestmark = pytest.mark.ros
 
@@ -164,7 +164,7 @@ class Recorder:
             self._node.destroy_subscription(sub)
 
 
-_SIMS: list["Sim"] = []  # every sim started in this module, for the logs of a failing test
+_SIMS: list[Sim] = []  # every sim started in this module, for the logs of a failing test
 
 
 class Sim:

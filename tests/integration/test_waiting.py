@@ -16,9 +16,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Int32
 from std_srvs.srv import Trigger
 
-from rosgraph import ros_graph
 from sar_msgs_py import qos
 from sar_msgs_py.waiting import SubscriptionWaiter, WaiterOnlyGroup
+
+from rosgraph import ros_graph
 
 
 def wait_for_match(publisher: object, timeout: float = 10.0) -> None:

@@ -14,9 +14,10 @@ from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 
-import bagtools  # noqa: E402
 from sar_agent.bag import msg_defs  # noqa: E402
 from sar_msgs_py import names  # noqa: E402
+
+import bagtools  # noqa: E402
 
 RECORDED_TYPES = sorted(set(names.TYPE_NAMES.values()))
 

@@ -15,11 +15,12 @@ from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
 
-import bagtools  # noqa: E402
 from sar_agent.bag.common import BagError  # noqa: E402
 from sar_agent.bag.reader import ReadReport, bag_topics, read_all, read_messages  # noqa: E402
 from sar_agent.bag.writer import BagWriter, RecordPolicy, WriterConfig  # noqa: E402
 from sar_msgs_py import names  # noqa: E402
+
+import bagtools  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL_CHUNKS = WriterConfig(chunk_size=16 * 1024, flush_interval_s=None, fsync=False)

@@ -14,11 +14,12 @@ from pathlib import Path  # noqa: E402
 import matplotlib.image as mpimg  # noqa: E402
 import pytest  # noqa: E402
 
-import bagtools  # noqa: E402
 from sar_agent.bag import report  # noqa: E402
-from sar_agent.tables import rate  # noqa: E402
 from sar_agent.bag.reader import read_all  # noqa: E402
 from sar_agent.bag.writer import BagWriter, RecordPolicy, WriterConfig  # noqa: E402
+from sar_agent.tables import rate  # noqa: E402
+
+import bagtools  # noqa: E402
 
 PER_PART = 3
 SPECS = bagtools.plan_run(n_train=7, n_eval=3, n_random=2, per_part=PER_PART, max_steps=24,

@@ -16,13 +16,19 @@ from rclpy.serialization import serialize_message  # noqa: E402
 from rosbags.rosbag2 import Reader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-import bagtools  # noqa: E402
 from sar_agent.bag import msg_defs  # noqa: E402
 from sar_agent.bag.common import BagError  # noqa: E402
 from sar_agent.bag.writer import (  # noqa: E402
-    BagWriter, QosSpec, RecordPolicy, WriterConfig, parse_qos_profiles, qos_profiles_yaml,
+    BagWriter,
+    QosSpec,
+    RecordPolicy,
+    WriterConfig,
+    parse_qos_profiles,
+    qos_profiles_yaml,
 )
 from sar_msgs_py import names  # noqa: E402
+
+import bagtools  # noqa: E402
 
 QOS_FIELDS = ["history", "depth", "reliability", "durability", "deadline", "lifespan",
               "liveliness", "liveliness_lease_duration", "avoid_ros_namespace_conventions"]

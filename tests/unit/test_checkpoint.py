@@ -5,10 +5,10 @@ from __future__ import annotations
 import _thread
 import io
 import os
-import threading
-import time
 import pickle
 import signal
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -110,7 +110,7 @@ def test_ctrl_c_during_a_write_is_a_keyboard_interrupt_and_leaves_a_checkpoint(
     for trial in range(30):
         fired = threading.Event()
 
-        def interrupt(delay: float = 0.0003 * trial) -> None:
+        def interrupt(delay: float = 0.0003 * trial, fired: threading.Event = fired) -> None:
             time.sleep(delay)
             _thread.interrupt_main()
             fired.set()

@@ -12,10 +12,19 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray
 
 from sar_msgs_py import epuck
-from sar_msgs_py.conversions import MessageError, array_to_image, compressed_image_to_array, image_to_array, \
-    pose_to_xy_yaw, \
-    seconds_to_time, time_to_nanoseconds, twist_to_wheel_speeds, wheel_array_to_speeds, \
-    wheel_speeds_to_twist, yaw_to_quaternion
+from sar_msgs_py.conversions import (
+    MessageError,
+    array_to_image,
+    compressed_image_to_array,
+    image_to_array,
+    pose_to_xy_yaw,
+    seconds_to_time,
+    time_to_nanoseconds,
+    twist_to_wheel_speeds,
+    wheel_array_to_speeds,
+    wheel_speeds_to_twist,
+    yaw_to_quaternion,
+)
 from sar_msgs_py.epuck import MAX_WHEEL_SPEED, WheelSpeeds, clip_wheel_speeds, twist_to_wheels, wheels_to_twist
 
 STAMP = Time(sec=12, nanosec=500_000_000)

@@ -13,7 +13,6 @@ import pytest
 import torch
 
 from sar_agent.checkpoint import load_checkpoint, save_checkpoint
-from configs import ALL_NAMES, config_named
 from sar_agent.dqn import (
     DQNConfig,
     DQNLearner,
@@ -26,6 +25,8 @@ from sar_agent.dqn import (
 )
 from sar_agent.presets import make_config
 from sar_agent.replay import ReplayBatch, ReplayJournal
+
+from configs import ALL_NAMES, config_named
 
 torch.set_num_threads(1)
 

@@ -11,7 +11,6 @@ from gymnasium.utils.env_checker import check_env
 
 from sar_agent.envs import ArenaSequence, DirectEnv, task_for_episode
 from sar_agent.task import ACTIONS, TaskConfig
-from sar_msgs_py.epuck import WheelSpeeds
 from sar_sim.arena import generate_arena
 from sar_sim.config import SimConfig
 

@@ -4,9 +4,19 @@ from __future__ import annotations
 
 import pytest
 
-from failures import (PINNED, PUSHING, REACHED, TURNING, TURN_ACTIONS, WANDERING, FailureCriteria,
-                                classify_episode, count_modes)
 from sar_agent.task import ACTIONS
+
+from failures import (
+    PINNED,
+    PUSHING,
+    REACHED,
+    TURN_ACTIONS,
+    TURNING,
+    WANDERING,
+    FailureCriteria,
+    classify_episode,
+    count_modes,
+)
 
 FORWARD, TURN_LEFT, TURN_RIGHT = 0, 3, 4
 

@@ -9,8 +9,16 @@ import numpy as np
 import pytest
 from PIL import Image as PilImage
 
-from sar_msgs_py.images import ENCODINGS, ImageDecodeError, area_resize, central_crop, decode, decode_fitted, \
-    decode_compressed, fit
+from sar_msgs_py.images import (
+    ENCODINGS,
+    ImageDecodeError,
+    area_resize,
+    central_crop,
+    decode,
+    decode_compressed,
+    decode_fitted,
+    fit,
+)
 
 
 def _scene(height: int = 39, width: int = 52, seed: int = 0) -> np.ndarray:

@@ -8,12 +8,13 @@ from pathlib import Path
 import pytest
 import torch
 
-from configs import EXPERIMENT_NAMES, EXPERIMENTS, config_named
 from sar_agent.checkpoint import save_checkpoint
 from sar_agent.dqn import DQNConfig, DQNLearner
 from sar_agent.envs import DirectEnv
 from sar_agent.presets import PRESETS, learner_config, load_experiment, make_config
 from sar_agent.trainer import CHECKPOINT_NAME, RunConfig, Runner, learner_from_checkpoint
+
+from configs import EXPERIMENT_NAMES, EXPERIMENTS, config_named
 
 SNAPSHOT = Path(__file__).resolve().parent / "snapshots" / "presets.txt"
 FIELDS = {f.name for f in dataclasses.fields(DQNConfig)} - {"preset", "seed"}
@@ -25,10 +26,11 @@ def resolved() -> str:
 
 
 HEADER = "# Every product preset, fully resolved. A preset changes only with this file: {}\n"
+REGENERATE = "PYTHONPATH=tests .venv/bin/python tests/unit/test_presets.py"
 
 
 def test_every_preset_resolves_to_its_committed_snapshot() -> None:
-    assert SNAPSHOT.read_text() == HEADER.format("PYTHONPATH=tests .venv/bin/python tests/unit/test_presets.py") + resolved()
+    assert SNAPSHOT.read_text() == HEADER.format(REGENERATE) + resolved()
 
 
 def test_presets_are_complete_and_read_only() -> None:
@@ -113,4 +115,4 @@ def test_a_checkpoint_of_every_kind_evaluates_and_resumes(name: str, tmp_path: P
 
 
 if __name__ == "__main__":  # rewrite the snapshot after a deliberate change of a preset
-    SNAPSHOT.write_text(HEADER.format("PYTHONPATH=tests .venv/bin/python tests/unit/test_presets.py") + resolved())
+    SNAPSHOT.write_text(HEADER.format(REGENERATE) + resolved())

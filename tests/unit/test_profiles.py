@@ -8,8 +8,7 @@ import pytest
 from sensor_msgs.msg import CameraInfo
 
 from sar_agent.profiles import PROFILE_KEYS, ROBOT_PROFILES, profile
-from sar_agent.ros_env import EXACT, LATEST, TWIST, TWIST_STAMPED, WHEELS, RosEnvConfig, check_camera, \
-    recorded_topics
+from sar_agent.ros_env import EXACT, LATEST, TWIST, TWIST_STAMPED, WHEELS, RosEnvConfig, check_camera, recorded_topics
 
 
 def config_for(name: str, **extra: object) -> RosEnvConfig:

@@ -12,8 +12,19 @@ from sar_agent.envs import DirectEnv
 from sar_msgs_py.epuck import WheelSpeeds
 from sar_sim.arena import generate_arena
 from sar_sim.config import SimConfig
-from sar_sim.randomization import NOMINAL, RANDOMIZATIONS, SHIFTS, Appearance, Lighting, RandomizationConfig, \
-    apply_shift, camera_image, draw_appearance, frame_rng, nominal_appearance
+from sar_sim.randomization import (
+    NOMINAL,
+    RANDOMIZATIONS,
+    SHIFTS,
+    Appearance,
+    Lighting,
+    RandomizationConfig,
+    apply_shift,
+    camera_image,
+    draw_appearance,
+    frame_rng,
+    nominal_appearance,
+)
 from sar_sim.world import World, appearance_for
 
 TRAIN = RANDOMIZATIONS["train"]

@@ -156,7 +156,8 @@ def test_journal_restore_from_every_checkpoint_survives_one_more_flush(tmp_path:
                 np.testing.assert_array_equal(getattr(restored, name), arrays[name], err_msg=name)
             assert restored.total_added == state["total_added"]
             assert not (crash_dir / f"segment_{episode:06d}.npz").exists()  # orphan removed
-        snapshots.append((buffer.state_dict(include_storage=False), {n: getattr(buffer, n).copy() for n in ARRAY_NAMES}))
+        arrays = {n: getattr(buffer, n).copy() for n in ARRAY_NAMES}
+        snapshots.append((buffer.state_dict(include_storage=False), arrays))
 
 
 def test_restored_buffer_keeps_journaling(tmp_path: Path) -> None:

@@ -6,10 +6,11 @@ import math
 
 import pytest
 
-from replays import OutcomeSpread, WheelNoiseEnv
 from sar_agent.envs import DirectEnv
 from sar_agent.task import ACTIONS
 from sar_msgs_py.epuck import WheelSpeeds
+
+from replays import OutcomeSpread, WheelNoiseEnv
 
 
 def test_spread_of_two_replicas_by_hand() -> None:

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-
 import train_direct_script as script
+
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import DQNLearner
 from sar_agent.envs import DirectEnv

@@ -16,12 +16,21 @@ import torch
 
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import epsilon_at
-from configs import config_named
 from sar_agent.envs import DirectEnv
-from failures import MODES, REACHED
 from sar_agent.tables import markdown, rate, summarize, table1, table2, table2_cells
-from sar_agent.trainer import CHECKPOINT_NAME, EVAL_SEED_OFFSET, EpisodeRecord, NoHooks, RunConfig, Runner, \
-    StepRecord, format_episode
+from sar_agent.trainer import (
+    CHECKPOINT_NAME,
+    EVAL_SEED_OFFSET,
+    EpisodeRecord,
+    NoHooks,
+    RunConfig,
+    Runner,
+    StepRecord,
+    format_episode,
+)
+
+from configs import config_named
+from failures import MODES, REACHED
 from scripts import load_script
 
 EPISODES, PER_PART, MAX_STEPS = 6, 4, 25
@@ -245,7 +254,7 @@ def test_failure_modes_script_replays_a_checkpoint(trained: dict[str, Any], caps
 
 
 def test_eval_noise_script_replicates_one_evaluation(trained: dict[str, Any], capsys: pytest.CaptureFixture) -> None:
-    """launch_scripts/experiments/eval_noise.py: an exact and a perturbed greedy replica of one arena, and its summary."""
+    """experiments/eval_noise.py: an exact and a perturbed greedy replica of one arena, and its summary."""
     script = load_script("experiments/eval_noise")
     assert script.main([str(trained["out"]), "--episodes", "1", "--replicas", "2", "--wheel-noise", "0.01"]) == 0
     lines = capsys.readouterr().out.splitlines()

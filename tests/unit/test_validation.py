@@ -12,11 +12,20 @@ import pytest
 import torch
 
 from sar_agent.checkpoint import load_checkpoint
-from configs import config_named
-from sar_agent.presets import make_config
 from sar_agent.envs import DirectEnv
-from sar_agent.trainer import (BEST_NAME, CHECKPOINT_NAME, EVAL, VALIDATE, VALIDATION_SEED_OFFSET, NoHooks,
-                               RunConfig, Runner)
+from sar_agent.presets import make_config
+from sar_agent.trainer import (
+    BEST_NAME,
+    CHECKPOINT_NAME,
+    EVAL,
+    VALIDATE,
+    VALIDATION_SEED_OFFSET,
+    NoHooks,
+    RunConfig,
+    Runner,
+)
+
+from configs import config_named
 
 EPISODES, PER_PART, MAX_STEPS, VALIDATION_EPISODES = 6, 2, 20, 2
 

@@ -7,7 +7,13 @@ that needs rclpy and is not imported by this package.
 from .common import BagError
 from .msg_defs import message_definition, type_hash
 from .reader import (
-    BagMessage, ChannelInfo, FileReport, ReadReport, TopicInfo, bag_topics, read_all,
+    BagMessage,
+    ChannelInfo,
+    FileReport,
+    ReadReport,
+    TopicInfo,
+    bag_topics,
+    read_all,
     read_messages,
 )
 from .writer import BagWriter, QosSpec, RecordPolicy, WriterConfig

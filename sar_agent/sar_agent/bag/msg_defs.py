@@ -68,7 +68,7 @@ def interface_file(type_name: str, suffix: str) -> Path:
     raise DefinitionNotFoundError(f"no {suffix} file for {type_name} under {_prefixes()}")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _msg_text(type_name: str) -> str:
     # Read as bytes and decode: rosbag2 copies the file byte for byte (no newline translation).
     return interface_file(type_name, ".msg").read_bytes().decode("utf-8")
@@ -85,7 +85,7 @@ def dependencies(text: str, package: str) -> list[str]:
     return sorted(found)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def message_definition(type_name: str) -> str:
     """The rosbag2 ``ros2msg`` schema text of ``type_name`` (e.g. ``sensor_msgs/msg/Image``)."""
     seen: set[str] = set()
@@ -102,7 +102,7 @@ def message_definition(type_name: str) -> str:
     return expand(type_name)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def type_hash(type_name: str) -> str | None:
     """The ``RIHS01_...`` type description hash from the installed ``<Type>.json``, if any."""
     try:

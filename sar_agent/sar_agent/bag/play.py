@@ -17,9 +17,10 @@ import argparse
 import importlib
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import rclpy
 from rclpy.duration import Duration

@@ -14,9 +14,10 @@ from __future__ import annotations
 
 import functools
 import struct
+from collections.abc import Callable, Collection, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, Callable, Collection, Iterator, Mapping
+from typing import IO, Any
 
 import yaml
 import zstandard
@@ -27,8 +28,16 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
 from .common import (
-    HASH_KEY, MCAP_MAGIC, METADATA_FILE, METADATA_KEY, QOS_KEY, SAR_RECORD, BagError,
-    absolute_topic, file_index, topic_matches,
+    HASH_KEY,
+    MCAP_MAGIC,
+    METADATA_FILE,
+    METADATA_KEY,
+    QOS_KEY,
+    SAR_RECORD,
+    BagError,
+    absolute_topic,
+    file_index,
+    topic_matches,
 )
 from .writer import QosSpec, parse_qos_profiles
 

@@ -25,9 +25,10 @@ import bisect
 import json
 import math
 import sys
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import matplotlib
 
@@ -37,10 +38,10 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 from matplotlib.transforms import Affine2D  # noqa: E402
 
+from sar_agent.tables import markdown, table1, table1_cells, table2, table2_cells, text  # noqa: E402
 from sar_msgs_py import names  # noqa: E402
 from sar_msgs_py.images import ImageDecodeError, decode, decode_compressed  # noqa: E402
 
-from sar_agent.tables import markdown, table1, table1_cells, table2, table2_cells, text  # noqa: E402
 from .common import BagError, topic_matches  # noqa: E402
 from .reader import BagMessage, ReadReport, bag_topics, read_messages  # noqa: E402
 
@@ -398,7 +399,7 @@ def plot_camera_strip(path: str | Path, data: RunData, frames: int, out: Path) -
     if not images:
         return None
     fig, axes = plt.subplots(1, len(images), figsize=(1.6 * len(images), 1.9), squeeze=False)
-    for k, (ax, (when, img)) in enumerate(zip(axes[0], images)):
+    for ax, (when, img) in zip(axes[0], images):
         ax.imshow(img, interpolation="nearest")
         ax.set_axis_off()
         ax.set_title(f"t={(when - images[0][0]) / 1e9:.1f}s", fontsize=7)
@@ -437,7 +438,7 @@ def notes_for(data: RunData, report: ReadReport) -> list[str]:
 
 def write_markdown(out: Path, bag: str, lines: list[str], figures: dict[str, str | None],
                    notes: list[str]) -> None:
-    text = [f"# sar run report", "", f"Bag: `{bag}`", ""]
+    text = ["# sar run report", "", f"Bag: `{bag}`", ""]
     text += [f"> {n}" for n in notes] + ([""] if notes else [])
     text += lines + ["", "## Figures", ""]
     captions = {

@@ -20,23 +20,35 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Literal, Mapping, Sequence
+from typing import Any, Literal
 
 import yaml
-from mcap.writer import CompressionType, Writer as McapWriter
-
-from sar_msgs_py import names
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
 
 from sar_agent.atomic import write_text_atomically
+from sar_msgs_py import names
 
 from . import msg_defs
 from .common import (
-    HASH_KEY, MESSAGE_ENCODING, METADATA_FILE, METADATA_KEY, METADATA_VERSION, PROFILE,
-    QOS_KEY, SAR_RECORD, SCHEMA_ENCODING, SERIALIZATION_FORMAT, STORAGE_ID, BagError,
-    absolute_topic, file_index,
+    HASH_KEY,
+    MESSAGE_ENCODING,
+    METADATA_FILE,
+    METADATA_KEY,
+    METADATA_VERSION,
+    PROFILE,
+    QOS_KEY,
+    SAR_RECORD,
+    SCHEMA_ENCODING,
+    SERIALIZATION_FORMAT,
+    STORAGE_ID,
+    BagError,
+    absolute_topic,
+    file_index,
 )
 
 # RMW_DURATION_INFINITE as rosbag2 Jazzy writes it for "no deadline/lifespan/lease".
