@@ -20,6 +20,7 @@ import copy
 import dataclasses
 import math
 from collections import deque
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Literal, NamedTuple
@@ -337,8 +338,86 @@ class PendingStep(NamedTuple):
     reward: float  # already less step_cost and multiplied by reward_scale
 
 
+class NStepReturns:
+    """Turns env steps into n-step transitions for the replay buffer.
+
+    A step waits until n steps follow it (then its return is the discounted sum of their rewards,
+    bootstrapped from the last next observation) or its episode ends (terminated: no bootstrap;
+    truncated or broken off: bootstrapped).
+    """
+
+    def __init__(self, n: int, gamma: float, replay: ReplayBuffer) -> None:
+        self.n, self.gamma, self.replay = n, gamma, replay
+        self.pending: deque[PendingStep] = deque()
+        self.last_next_obs: np.ndarray | None = None
+
+    def add(self, step: PendingStep, next_obs: np.ndarray, terminated: bool, truncated: bool) -> None:
+        self.pending.append(step)
+        self.last_next_obs = np.array(next_obs, dtype=np.uint8)
+        if terminated:
+            self.flush(bootstrap=False)
+        elif truncated:
+            self.flush(bootstrap=True)
+        elif len(self.pending) == self.n:
+            self._emit_oldest(bootstrap=True)
+
+    def flush(self, bootstrap: bool) -> None:
+        while self.pending:
+            self._emit_oldest(bootstrap)
+        self.last_next_obs = None
+
+    def _emit_oldest(self, bootstrap: bool) -> None:
+        """Store the oldest pending step's return over all steps pending after it."""
+        assert self.last_next_obs is not None
+        discounted_return = sum(step.reward * self.gamma**k for k, step in enumerate(self.pending))
+        discount = self.gamma ** len(self.pending) if bootstrap else 0.0
+        oldest = self.pending.popleft()
+        self.replay.add(oldest.obs, oldest.action, discounted_return, self.last_next_obs, discount)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "steps": [{"obs": torch.from_numpy(step.obs.copy()), "action": step.action, "reward": step.reward}
+                      for step in self.pending],
+            "last_next_obs": None if self.last_next_obs is None else torch.from_numpy(self.last_next_obs.copy()),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.pending = deque(PendingStep(step["obs"].numpy().copy(), int(step["action"]), float(step["reward"]))
+                             for step in state["steps"])
+        last = state["last_next_obs"]
+        self.last_next_obs = None if last is None else last.numpy().copy()
+
+
+class BackgroundUpdate:
+    """async_update's one worker thread and its one update in flight."""
+
+    def __init__(self, torch_threads: int) -> None:
+        self._threads = torch_threads
+        self.worker: ThreadPoolExecutor | None = None  # started by the first update: evaluation never starts it
+        self._in_flight: Future[float] | None = None
+
+    @property
+    def running(self) -> bool:
+        return self._in_flight is not None
+
+    def start(self, update: Callable[[ReplayBatch], float], batch: ReplayBatch) -> None:
+        if self.worker is None:
+            # OpenMP's thread count is per thread: the worker sets its own, or it would use every core.
+            self.worker = ThreadPoolExecutor(1, thread_name_prefix="dqn-update", initializer=torch.set_num_threads,
+                                             initargs=(self._threads,))
+        self._in_flight = self.worker.submit(update, batch)
+
+    def wait(self) -> float | None:
+        """The running update's loss once it is done; None if none runs."""
+        if self._in_flight is None:
+            return None
+        loss = self._in_flight.result()
+        self._in_flight = None
+        return loss
+
+
 class DQNLearner:
-    """Online/target nets, Adam, replay and the n-step accumulator, with exact resume."""
+    """Online/target nets, Adam, replay and n-step returns, with exact resume."""
 
     def __init__(self, cfg: DQNConfig) -> None:
         self.cfg = cfg
@@ -349,16 +428,14 @@ class DQNLearner:
         self.target.requires_grad_(False)
         # The net act() uses: the online net itself, or (async_update) a copy refreshed when an update lands.
         self.actor = copy.deepcopy(self.online).requires_grad_(False) if cfg.async_update else self.online
-        self._worker: ThreadPoolExecutor | None = None  # async_update: started by the first update
-        self._update_in_flight: Future[float] | None = None
+        self.background = BackgroundUpdate(cfg.torch_threads)  # async_update
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.learning_rate, eps=cfg.adam_eps)
         # Spawned children do not depend on how many are spawned: the third left the first two as they were.
         act_seed, replay_seed, augment_seed = np.random.SeedSequence(cfg.seed).spawn(3)
         self.act_rng = np.random.default_rng(act_seed)
         self.augment_rng = np.random.default_rng(augment_seed)  # draws only in train_step, one update at a time
         self.replay = ReplayBuffer(cfg.buffer_size, cfg.observation_shape, replay_seed)
-        self.pending: deque[PendingStep] = deque()
-        self.last_next_obs: np.ndarray | None = None
+        self.returns = NStepReturns(cfg.n_step, cfg.gamma, self.replay)
         self.env_steps = 0
         self.gradient_steps = 0
         self.episodes_done = 0
@@ -398,17 +475,16 @@ class DQNLearner:
             raise ValueError(f"action {action} outside [0, {self.cfg.num_actions})")
         cost = self.cfg.step_cost + (self.cfg.stall_penalty if stalled else 0.0)
         learned_reward = (float(reward) - cost) * self.cfg.reward_scale
-        self.pending.append(PendingStep(np.array(obs, dtype=np.uint8), int(action), learned_reward))
-        self.last_next_obs = np.array(next_obs, dtype=np.uint8)
+        step = PendingStep(np.array(obs, dtype=np.uint8), int(action), learned_reward)
+        self.returns.add(step, next_obs, terminated, truncated)
         self.env_steps += 1
-        if terminated:
-            self._flush_pending(bootstrap=False)
-        elif truncated:
-            self._flush_pending(bootstrap=True)
-        elif len(self.pending) == self.cfg.n_step:
-            self._emit_oldest(bootstrap=True)
         if terminated or truncated:
             self.episodes_done += 1
+
+    @property
+    def pending(self) -> deque[PendingStep]:
+        """The steps whose n-step return is not complete yet."""
+        return self.returns.pending
 
     def discard_pending(self) -> None:
         """The episode broke off (e.g. observation timeout) without a final transition.
@@ -417,21 +493,8 @@ class DQNLearner:
         bootstrap from the last next_obs we did see; the episode is not counted as done
         (the trainer retries it) but in ``episodes_discarded``.
         """
-        self._flush_pending(bootstrap=True)
+        self.returns.flush(bootstrap=True)
         self.episodes_discarded += 1
-
-    def _emit_oldest(self, bootstrap: bool) -> None:
-        """Store the oldest pending step's return over all steps pending after it."""
-        assert self.last_next_obs is not None
-        discounted_return = sum(step.reward * self.cfg.gamma**k for k, step in enumerate(self.pending))
-        discount = self.cfg.gamma ** len(self.pending) if bootstrap else 0.0
-        oldest = self.pending.popleft()
-        self.replay.add(oldest.obs, oldest.action, discounted_return, self.last_next_obs, discount)
-
-    def _flush_pending(self, bootstrap: bool) -> None:
-        while self.pending:
-            self._emit_oldest(bootstrap)
-        self.last_next_obs = None
 
     # -------------------------------------------------------------- learning
     def train_step_if_due(self) -> float | None:
@@ -446,7 +509,7 @@ class DQNLearner:
             losses.append(self.settle())  # one update at a time, in order
             batch = self.replay.sample(self.cfg.batch_size)
             if self.cfg.async_update:
-                self._update_in_flight = self._update_worker().submit(self.train_step, batch)
+                self.background.start(self.train_step, batch)
             else:
                 losses.append(self.train_step(batch))
         # Counted in env steps and independent of training: a copy every
@@ -458,24 +521,14 @@ class DQNLearner:
         landed = [loss for loss in losses if loss is not None]
         return float(np.mean(landed)) if landed else None
 
-    def _update_worker(self) -> ThreadPoolExecutor:
-        """The one worker thread of async_update; a learner that only acts (evaluation) never starts it."""
-        if self._worker is None:
-            # OpenMP's thread count is per thread: the worker sets its own, or it would use every core.
-            self._worker = ThreadPoolExecutor(1, thread_name_prefix="dqn-update", initializer=torch.set_num_threads,
-                                              initargs=(self.cfg.torch_threads,))
-        return self._worker
-
     def settle(self) -> float | None:
         """Waits for a background update (async_update), then acts with its weights; returns its loss.
 
         The trainer calls it at every episode end, so checkpoints and resumed runs see the same state.
         """
-        if self._update_in_flight is None:
-            return None
-        loss = self._update_in_flight.result()
-        self._update_in_flight = None
-        copy_weights(self.online, self.actor)
+        loss = self.background.wait()
+        if loss is not None:
+            copy_weights(self.online, self.actor)
         return loss
 
     def _train_due(self) -> bool:
@@ -518,7 +571,7 @@ class DQNLearner:
         With include_replay_storage=False the replay storage is left to a ReplayJournal,
         which must have been flushed right before (see ReplayJournal).
         """
-        if self._update_in_flight is not None:
+        if self.background.running:
             raise RuntimeError("state_dict() while an update is running: call settle() first")
         return {
             "format_version": STATE_FORMAT_VERSION,
@@ -527,7 +580,7 @@ class DQNLearner:
             "target": self.target.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "counters": self._counters(),
-            "n_step": self._pending_state(),
+            "n_step": self.returns.state_dict(),
             "act_rng": generator_state(self.act_rng),
             "augment_rng": generator_state(self.augment_rng),
             "torch_rng": torch.get_rng_state(),
@@ -541,7 +594,7 @@ class DQNLearner:
         self.optimizer.load_state_dict(state["optimizer"])
         for name, value in state["counters"].items():
             setattr(self, name, int(value))
-        self._load_pending_state(state["n_step"])
+        self.returns.load_state_dict(state["n_step"])
         set_generator_state(self.act_rng, state["act_rng"])
         if "augment_rng" in state:  # absent from checkpoints that predate augmentation (which never drew from it)
             set_generator_state(self.augment_rng, state["augment_rng"])
@@ -588,23 +641,6 @@ class DQNLearner:
             "last_target_sync_env_step",
         )
         return {name: getattr(self, name) for name in names}
-
-    def _pending_state(self) -> dict[str, Any]:
-        return {
-            "steps": [
-                {"obs": torch.from_numpy(step.obs.copy()), "action": step.action, "reward": step.reward}
-                for step in self.pending
-            ],
-            "last_next_obs": None if self.last_next_obs is None else torch.from_numpy(self.last_next_obs.copy()),
-        }
-
-    def _load_pending_state(self, pending_state: dict[str, Any]) -> None:
-        self.pending = deque(
-            PendingStep(step["obs"].numpy().copy(), int(step["action"]), float(step["reward"]))
-            for step in pending_state["steps"]
-        )
-        last = pending_state["last_next_obs"]
-        self.last_next_obs = None if last is None else last.numpy().copy()
 
     def _check_obs(self, obs: np.ndarray, name: str) -> None:
         if obs.shape != self.cfg.observation_shape or obs.dtype != np.uint8:

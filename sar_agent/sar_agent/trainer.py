@@ -217,8 +217,95 @@ def write_episode_log(path: Path, records: list[EpisodeRecord]) -> None:
 
 
 @dataclass
+class ModelSelection:
+    """Greedy validation at the end of parts (DQNConfig.validation_episodes) and the best of them.
+
+    Validation arenas come from a seed of their own (run seed + 2 000 000): disjoint from training
+    and from evaluation. The best validated weights (success rate, then fewer steps; a tie goes to
+    the later ones) are what best.pt holds.
+    """
+
+    dqn: DQNConfig
+    run: RunConfig
+    validations: list[dict[str, float]] = field(default_factory=list)  # one summary per validated part
+    records: list[EpisodeRecord] = field(default_factory=list)
+
+    def due(self, next_episode: int) -> int | None:
+        """The 1-based part whose end is to be validated now, if any (not yet validated)."""
+        per_part = self.run.episodes_per_part
+        if self.run.mode != TRAIN or self.dqn.validation_episodes == 0 or next_episode == 0:
+            return None
+        if next_episode % per_part != 0:
+            return None
+        part = next_episode // per_part
+        done = {int(v["part"]) for v in self.validations}
+        return part if part >= self.dqn.validation_from_part and part not in done else None
+
+    def add(self, part: int, records: list[EpisodeRecord]) -> dict[str, float]:
+        entry = {"part": part, **summarize(records)}
+        self.validations.append(entry)
+        self.records.extend(records)
+        return entry
+
+    @property
+    def best(self) -> dict[str, float] | None:
+        """The validation summary of the weights in best.pt (the last of equally good ones)."""
+        best = None
+        for entry in self.validations:
+            if best is None or _validation_score(entry) >= _validation_score(best):
+                best = entry
+        return best
+
+
+@dataclass
+class RunFiles:
+    """A run folder: checkpoint (and replay journal) to resume from, CSV logs, JSON summaries, best.pt."""
+
+    run: RunConfig
+
+    def __post_init__(self) -> None:
+        self.run.output_dir.mkdir(parents=True, exist_ok=True)
+        self.journal = ReplayJournal(self.run.output_dir / "replay")
+
+    @property
+    def checkpoint(self) -> Path:
+        return self.run.output_dir / CHECKPOINT_NAME
+
+    @property
+    def log_stem(self) -> str:
+        """train -> episodes; eval with 40 episodes -> eval_40 (eval_40_eps0.05 when not greedy)."""
+        return "episodes" if self.run.mode == TRAIN else self.run.run_stem
+
+    def save(self, learner: DQNLearner, records: list[EpisodeRecord], next_episode: int,
+             selection: ModelSelection, replay_changed: bool = True) -> None:
+        """The checkpoint, after the replay journal: a crash in between leaves a journal segment the
+        checkpoint does not reference, which restore ignores. ``replay_changed=False`` after a
+        validation, which stores nothing."""
+        if replay_changed:
+            self.journal.flush(learner.replay, next_episode - 1)
+        save_checkpoint(self.checkpoint, {
+            "learner": learner.state_dict(include_replay_storage=False),
+            "records": [asdict(r) for r in records], "next_episode": next_episode,
+            "validation_records": [asdict(r) for r in selection.records],
+            "validations": selection.validations})
+
+    def write_log(self, records: list[EpisodeRecord], name: str | None = None) -> None:
+        write_episode_log(self.run.output_dir / f"{name or self.log_stem}.csv", records)
+
+    def save_best(self, learner: DQNLearner, entry: dict[str, float], next_episode: int) -> None:
+        """best.pt: what evaluation needs (config and online weights) and why they were chosen."""
+        save_checkpoint(self.run.output_dir / BEST_NAME, {
+            "learner": {"config": learner.cfg.to_dict(), "online": learner.online.state_dict()},
+            "validation": dict(entry), "next_episode": next_episode})
+
+    def write_summary(self, summary: dict[str, Any]) -> None:
+        write_text_atomically(self.run.output_dir / f"{self.log_stem}_summary.json",
+                              json.dumps(summary, indent=2, default=float))
+
+
+@dataclass
 class Runner:
-    """Runs one mode of the protocol on an env; resumable in train mode."""
+    """Runs one mode of the protocol on an env: the episode loop; resumable in train mode."""
 
     env: Any
     run: RunConfig
@@ -227,29 +314,39 @@ class Runner:
     log: Callable[[str], None] = print
     should_stop: Callable[[], bool] = lambda: False
     records: list[EpisodeRecord] = field(default_factory=list)
-    validation_records: list[EpisodeRecord] = field(default_factory=list)
-    validations: list[dict[str, float]] = field(default_factory=list)  # one summary per validated part
 
     def __post_init__(self) -> None:
-        self.run.output_dir.mkdir(parents=True, exist_ok=True)
+        self.files = RunFiles(self.run)
+        self.selection = ModelSelection(self.dqn, self.run)
         self.learner = DQNLearner(self.dqn) if self.run.mode != RANDOM else None
-        self.journal = ReplayJournal(self.run.output_dir / "replay")
         self._random_actions = np.random.default_rng(np.random.SeedSequence([self.run.seed, 7]))
         self.next_episode = 0
+
+    @property
+    def validations(self) -> list[dict[str, float]]:
+        return self.selection.validations
+
+    @property
+    def best_validation(self) -> dict[str, float] | None:
+        return self.selection.best
+
+    @property
+    def log_stem(self) -> str:
+        return self.files.log_stem
 
     # --- set-up ---------------------------------------------------------------------------
     def prepare(self) -> None:
         """Resume a training run from its checkpoint, or load the weights to evaluate."""
-        path = self.run.output_dir / CHECKPOINT_NAME
+        path = self.files.checkpoint
         if self.run.mode == TRAIN:
             for leftover in remove_interrupted_saves(path):
                 self.log(f"removed {leftover.name}, left by an interrupted checkpoint save")
             if path.exists():
                 payload = load_checkpoint(path)
-                self.learner.load_state_dict(payload["learner"], journal=self.journal)
+                self.learner.load_state_dict(payload["learner"], journal=self.files.journal)
                 self.records = [EpisodeRecord(**row) for row in payload["records"]]
-                self.validation_records = [EpisodeRecord(**row) for row in payload.get("validation_records", [])]
-                self.validations = list(payload.get("validations", []))
+                self.selection.records = [EpisodeRecord(**row) for row in payload.get("validation_records", [])]
+                self.selection.validations = list(payload.get("validations", []))
                 self.next_episode = int(payload["next_episode"])
                 self.log(f"resumed from {path} at episode {self.next_episode} "
                          f"({len(self.learner.replay)} transitions in replay)")
@@ -282,7 +379,7 @@ class Runner:
     @property
     def complete(self) -> bool:
         """Every episode of the run done, and every validation due (a stop can come before either)."""
-        return self.next_episode >= self.run.episode_count and self._validation_due() is None
+        return self.next_episode >= self.run.episode_count and self.selection.due(self.next_episode) is None
 
     def _epsilon(self, episode: int) -> float:
         if self.run.mode == TRAIN:
@@ -362,20 +459,9 @@ class Runner:
                              steps / wall if wall > 0 else 0.0, wall, distance, timed_out, options["shift"])
 
     # --- validation (model selection) -----------------------------------------------------
-    def _validation_due(self) -> int | None:
-        """The 1-based part whose end is to be validated now, if any (not yet validated)."""
-        cfg, per_part_ = self.dqn, self.run.episodes_per_part
-        if self.run.mode != TRAIN or cfg.validation_episodes == 0 or self.next_episode == 0:
-            return None
-        if self.next_episode % per_part_ != 0:
-            return None
-        part = self.next_episode // per_part_
-        done = {int(v["part"]) for v in self.validations}
-        return part if part >= cfg.validation_from_part and part not in done else None
-
     def _validate_if_due(self) -> bool:
         """Validates the part just finished when due; False if stopped part-way (nothing is kept)."""
-        part = self._validation_due()
+        part = self.selection.due(self.next_episode)
         if part is None:
             return True
         # Validation must not move the training trajectory: the greedy policy still draws from
@@ -387,14 +473,12 @@ class Runner:
             set_generator_state(self.learner.act_rng, act_rng_state)
         if records is None:
             return False
-        entry = {"part": part, **summarize(records)}
-        self.validations.append(entry)
-        self.validation_records.extend(records)
-        best = self.best_validation
+        entry = self.selection.add(part, records)
+        best = self.selection.best
         if best is entry:
-            self._save_best(entry)
+            self.files.save_best(self.learner, entry, self.next_episode)
         self._persist(replay_changed=False)
-        write_episode_log(self.run.output_dir / "validation.csv", self.validation_records)
+        self.files.write_log(self.selection.records, "validation")
         self.log(f"[validate] part {part}: success {rate(entry['success_rate'])}, average steps "
                  f"{number(entry['average_steps'])} over {entry['episodes']} validation arenas; best so far: "
                  f"part {best['part']}")
@@ -413,21 +497,6 @@ class Runner:
             self.log(format_episode(record, count, (time.perf_counter() - started) / (index + 1) * (count - index - 1)))
         return records
 
-    @property
-    def best_validation(self) -> dict[str, float] | None:
-        """The validation summary of the weights in best.pt (the last of equally good ones)."""
-        best = None
-        for entry in self.validations:
-            if best is None or _validation_score(entry) >= _validation_score(best):
-                best = entry
-        return best
-
-    def _save_best(self, entry: dict[str, float]) -> None:
-        """best.pt: what evaluation needs (config and online weights) and why they were chosen."""
-        save_checkpoint(self.run.output_dir / BEST_NAME, {
-            "learner": {"config": self.learner.cfg.to_dict(), "online": self.learner.online.state_dict()},
-            "validation": dict(entry), "next_episode": self.next_episode})
-
     def _finish(self, transition: _Transition, training: bool) -> None:
         """Replay (when training) and the step hooks (live state, recorder) for one finished step."""
         if training:
@@ -437,24 +506,9 @@ class Runner:
 
     # --- persistence ----------------------------------------------------------------------
     def _persist(self, replay_changed: bool = True) -> None:
-        """Checkpoint and logs; ``replay_changed=False`` after a validation, which stores nothing."""
-        out = self.run.output_dir
         if self.run.mode == TRAIN:
-            # Journal first, checkpoint second: a crash in between leaves a journal segment the
-            # checkpoint does not reference, which restore ignores.
-            if replay_changed:
-                self.journal.flush(self.learner.replay, self.next_episode - 1)
-            save_checkpoint(out / CHECKPOINT_NAME, {
-                "learner": self.learner.state_dict(include_replay_storage=False),
-                "records": [asdict(r) for r in self.records], "next_episode": self.next_episode,
-                "validation_records": [asdict(r) for r in self.validation_records],
-                "validations": self.validations})
-        write_episode_log(out / f"{self.log_stem}.csv", self.records)
-
-    @property
-    def log_stem(self) -> str:
-        """train -> episodes; eval with 40 episodes -> eval_40 (eval_40_eps0.05 when not greedy)."""
-        return "episodes" if self.run.mode == TRAIN else self.run.run_stem
+            self.files.save(self.learner, self.records, self.next_episode, self.selection, replay_changed)
+        self.files.write_log(self.records)
 
     def write_summary(self, wall_time: float) -> dict[str, Any]:
         """The run's tables as JSON next to its CSV log (what README tables are made from)."""
@@ -467,9 +521,8 @@ class Runner:
                 summary["validation"] = self.validations
                 summary["best_validation_part"] = self.best_validation["part"]
         elif self.run.mode == EVAL:
-            summary["checkpoint"] = str(self.run.checkpoint or self.run.output_dir / CHECKPOINT_NAME)
-        write_text_atomically(self.run.output_dir / f"{self.log_stem}_summary.json",
-                              json.dumps(summary, indent=2, default=float))
+            summary["checkpoint"] = str(self.run.checkpoint or self.files.checkpoint)
+        self.files.write_summary(summary)
         return summary
 
 

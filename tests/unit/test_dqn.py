@@ -446,9 +446,9 @@ def test_async_update_acts_with_the_previous_update_until_it_lands() -> None:
         learner.observe(random_image((0, step)), step % 5, 1.0, random_image((0, step + 1)), False, False)
         learner.act(random_image((0, step)), 0.0)
         step += 1
-    assert learner._worker is None  # acting alone (e.g. an evaluation) starts no worker thread
+    assert learner.background.worker is None  # acting alone (e.g. an evaluation) starts no worker thread
     assert learner.train_step_if_due() is None  # launched in the worker: no loss has landed yet
-    assert learner._worker is not None
+    assert learner.background.worker is not None
     assert weights_equal(learner.actor, initial)  # act() still uses the weights before the update
     loss = learner.settle()
     assert loss is not None and math.isfinite(loss)

@@ -20,6 +20,7 @@ from sar_agent.trainer import (
     EVAL,
     VALIDATE,
     VALIDATION_SEED_OFFSET,
+    ModelSelection,
     NoHooks,
     RunConfig,
     Runner,
@@ -126,12 +127,12 @@ def test_best_pt_holds_the_best_validated_weights_and_evaluates(runs: dict[str, 
 
 
 def test_a_tie_goes_to_the_later_weights() -> None:
-    runner = Runner.__new__(Runner)
-    runner.validations = [{"part": 4, "success_rate": 0.5, "average_steps": 200.0},
-                          {"part": 5, "success_rate": 0.75, "average_steps": 150.0},
-                          {"part": 6, "success_rate": 0.75, "average_steps": 150.0},
-                          {"part": 7, "success_rate": 0.75, "average_steps": 180.0}]
-    assert runner.best_validation["part"] == 6  # success first, then fewer steps, then later
+    selection = ModelSelection(tiny_dqn(2), RunConfig(),
+                               validations=[{"part": 4, "success_rate": 0.5, "average_steps": 200.0},
+                                            {"part": 5, "success_rate": 0.75, "average_steps": 150.0},
+                                            {"part": 6, "success_rate": 0.75, "average_steps": 150.0},
+                                            {"part": 7, "success_rate": 0.75, "average_steps": 180.0}])
+    assert selection.best["part"] == 6  # success first, then fewer steps, then later
 
 
 def test_a_run_stopped_during_validation_redoes_it_on_resume(runs: dict[str, Any], tmp_path: Path) -> None:
@@ -150,8 +151,8 @@ def test_a_run_stopped_during_validation_redoes_it_on_resume(runs: dict[str, Any
     same = ("part", "episodes", "success_rate", "average_steps")
     assert [{k: v[k] for k in same} for v in resumed.validations] == \
         [{k: v[k] for k in same} for v in runs["validated"].validations]
-    assert [r.episode_return for r in resumed.validation_records] == \
-        [r.episode_return for r in runs["validated"].validation_records]
+    assert [r.episode_return for r in resumed.selection.records] == \
+        [r.episode_return for r in runs["validated"].selection.records]
     final, reference = weights(tmp_path / CHECKPOINT_NAME), weights(runs["validated_dir"] / CHECKPOINT_NAME)
     assert all(torch.equal(final[k], reference[k]) for k in final)
 
