@@ -8,7 +8,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 
 PACKAGES := sar_msgs_py sar_sim sar_agent
-SOURCES := $(shell find $(PACKAGES) -name '*.py' -o -name '*.urdf' -o -name '*.yaml' -o -name 'package.xml' -o -name 'setup.cfg' | sort)
+SOURCES := $(shell find $(PACKAGES) -name '*.py' -o -name '*.urdf' -o -name '*.yaml' -o -name 'package.xml' \
+	-o -name 'setup.cfg' -o -name '*.pt' -o -name 'MODEL_CARD.md' | grep -v /build/ | sort)
 
 .PHONY: venv install demo test benchmark clean
 

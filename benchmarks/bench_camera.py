@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import io
+import os
 import statistics
 import time
 from dataclasses import replace
@@ -59,16 +60,18 @@ def _messages(height: int = 480, width: int = 640) -> dict[str, object]:
     return out
 
 
-def adapter_ms(msg: object, frames: int) -> float:
-    """Median over rounds of 20 frames of the per-frame time of what RosEnv does with a frame, in ms."""
+def adapter_ms(msg: object, frames: int) -> tuple[float, float]:
+    """(wall, CPU) ms per frame of what RosEnv does with a frame: medians over rounds of 20 frames.
+    CPU time is this process's alone, so it holds on a busy machine too."""
     to_input = compressed_image_to_input if isinstance(msg, CompressedImage) else image_to_input
-    per_frame = []
+    wall, cpu = [], []
     for _ in range(max(1, frames // 20)):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         for _ in range(20):
             to_input(msg, *NETWORK)
-        per_frame.append((time.perf_counter() - start) / 20 * 1e3)
-    return statistics.median(per_frame)
+        wall.append((time.perf_counter() - start) / 20 * 1e3)
+        cpu.append((time.process_time() - start_cpu) / 20 * 1e3)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def world_steps_per_second(appearance_of: object, steps: int) -> float:
@@ -93,10 +96,12 @@ def main() -> None:
     parser.add_argument("--hires-steps", type=int, default=30, help="steps of the 640x480 variant (slow)")
     args = parser.parse_args()
 
-    print("image adapter (decode + central crop + area resize to 52x39), ms per frame:")
+    print(f"load average (1 min) before the run: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print("image adapter (decode + central crop + area resize to 52x39), ms per frame (wall, CPU):")
     for name, msg in _messages().items():
+        wall, cpu = adapter_ms(msg, args.frames)
         target = "   target <= 1 ms" if name.endswith("rgb8") else ""
-        print(f"  {name:28s} {adapter_ms(msg, args.frames):7.3f}{target}")
+        print(f"  {name:28s} {wall:7.3f} {cpu:7.3f}{target}")
 
     camera = (SimConfig().image_width, SimConfig().image_height)
     variants = {

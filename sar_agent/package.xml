@@ -20,6 +20,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
   <!-- From pip: torch==2.13.0 (CPU), gymnasium==1.4.0, mcap==1.6.0, mcap-ros2-support -->
   <exec_depend>python3-torch-pip</exec_depend>
   <exec_depend>python3-gymnasium-pip</exec_depend>

@@ -11,9 +11,12 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", ["config/agent.yaml"]),
         (f"share/{PACKAGE}/launch", ["launch/train.launch.xml"]),
+        # Trained policies (weights and config, loaded with weights_only=True) and their model cards.
+        *((f"share/{PACKAGE}/policies/{name}", [f"policies/{name}/policy.pt", f"policies/{name}/MODEL_CARD.md"])
+          for name in ("strong",)),
     ],
     install_requires=["setuptools", "numpy", "torch", "gymnasium", "mcap", "mcap-ros2-support",
-                      "matplotlib", "pyyaml"],
+                      "matplotlib", "pillow", "pyyaml"],
     python_requires=">=3.10",
     zip_safe=False,
     description="Camera-only DQN agent node, MCAP recorder and bag analysis for sar",

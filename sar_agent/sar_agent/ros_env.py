@@ -59,6 +59,7 @@ RAW, COMPRESSED = "raw", "compressed"  # image_transport: image_topic, or image_
 # where the simulator stamps all three with its step). latest: each image with the newest poses
 # (a real robot, whose camera, driver and motion capture stamp on their own clocks).
 EXACT, LATEST = "exact", "latest"
+SERVICE_RETRY_SEC = 2.0  # wall s without an answer before a service request is sent again
 # Called with every message the env receives or sends, for a recorder: (topic, message, stamp_ns).
 MessageTap = Callable[[str, Any, int], None]
 
@@ -101,7 +102,7 @@ class RosEnvConfig:
     # s of wall time a wait polls (no blocking) before it blocks: a lockstep step is ~4 ms, and a
     # thread that blocks that long wakes on a cold vCPU (see sar_msgs_py.waiting); 0 = block.
     observation_poll_period: float = 0.01
-    service_timeout: float = 10.0  # s of wall time for the simulator's reset/parameter services
+    service_timeout: float = 30.0  # s of wall time for the simulator's reset/parameter services
     sim_node: str = names.SIM_NODE_NAME  # whose seed/arena_index parameters pick the arena
     # service: sim_node builds the episode's arena (reset service, seed/arena_index parameters).
     # manual: a real robot; reset stops it and waits until someone repositions it and calls the
@@ -392,19 +393,35 @@ class RosEnv(gym.Env):
                 raise
 
     def _call(self, client: Any, request: Any, what: str) -> Any:
+        """One service call, sent again every ``SERVICE_RETRY_SEC`` without an answer.
+
+        Why: the server may see our request before it has matched our response reader (discovery
+        matches each endpoint on its own, and slowly on a busy machine); its answer is then lost
+        for good. Both calls the env makes (the arena's parameters, reset) may run twice: the
+        second reset rebuilds the same arena from scratch.
+        """
         if not client.wait_for_service(timeout_sec=self.config.service_timeout):
             self._check_running()
             raise TimeoutError(f"{what}: service {client.srv_name} not available after "
                                f"{self.config.service_timeout} s (is sim_node running?)")
-        done = threading.Event()
-        future = client.call_async(request)
-        future.add_done_callback(lambda _f: done.set())
+        done = threading.Event()  # set by whichever request is answered first
         deadline = time.monotonic() + self.config.service_timeout
-        while not done.wait(min(0.1, max(0.0, deadline - time.monotonic()))):
-            self._check_running()
-            if time.monotonic() >= deadline:
-                raise TimeoutError(f"{what}: no answer from {client.srv_name} in {self.config.service_timeout} s")
-        return future.result()
+        sent: list[Any] = []
+        while True:
+            sent.append(client.call_async(request))
+            sent[-1].add_done_callback(lambda _f: done.set())
+            resend_at = min(deadline, time.monotonic() + SERVICE_RETRY_SEC)
+            while not done.wait(min(0.1, max(0.0, resend_at - time.monotonic()))):
+                self._check_running()
+                if time.monotonic() >= deadline:
+                    raise TimeoutError(f"{what}: no answer from {client.srv_name} in {self.config.service_timeout} s")
+                if time.monotonic() >= resend_at:
+                    break
+            if done.is_set():
+                return next(f for f in sent if f.done()).result()
+            self.counters["service_retries"] += 1
+            self.node.get_logger().warn(f"{what}: no answer from {client.srv_name} in {SERVICE_RETRY_SEC} s, "
+                                        "asking again", throttle_duration_sec=5.0)
 
     def _select_arena(self, arena_seed: int, arena_index: int, appearance: tuple[str, str]) -> None:
         """The simulator's seed and arena_index, and its randomization and shift when they change

@@ -263,6 +263,7 @@ class FakeSimulator:
     def __init__(self, node: Node, listens: bool = True) -> None:
         self.node, self.mode, self.stamp_ns, self.x = node, "bad", 1_000_000_000, 0.9
         self.commands: list[Twist] = []
+        self.resets, self.slow_resets = 0, 0
         node.declare_parameter("seed", 0)
         node.declare_parameter("arena_index", -1)
         self.image_pub = node.create_publisher(Image, names.TOPIC_IMAGE, qos.SENSOR_QOS)
@@ -276,6 +277,9 @@ class FakeSimulator:
         return all(p.get_subscription_count() > 0 for p in (self.image_pub, self.odom_pub, self.victim_pub))
 
     def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.resets += 1
+        if self.resets <= self.slow_resets:
+            time.sleep(2.5)  # past RosEnv's SERVICE_RETRY_SEC: as if this answer were lost
         self.stamp_ns += 500_000_000
         self.publish_good()
         response.success, response.message = True, f"seed=0 arena_index=0 stamp_ns={self.stamp_ns}"
@@ -366,6 +370,20 @@ def test_malformed_input_is_counted_and_the_step_times_out_cleanly() -> None:
         assert "timeout" not in info and not truncated and not terminated
         assert reward == pytest.approx(100.0 * (last_distance - info["distance"]))
         assert env.counters["observation_timeouts"] == 1
+
+
+def test_a_service_request_without_an_answer_is_sent_again() -> None:
+    """The server may answer a request it saw before it matched our response reader into the void:
+    RosEnv asks again after SERVICE_RETRY_SEC instead of waiting out its whole service_timeout."""
+    with ros_graph() as (context, executor):
+        fake = FakeSimulator(add_node(context, executor, names.SIM_NODE_NAME, "/retry"))
+        fake.mode, fake.slow_resets = "good", 1
+        env = RosEnv(add_node(context, executor, "agent_probe", "/retry"), RosEnvConfig(service_timeout=20.0))
+        assert wait_until(fake.connected)
+        obs, info = env.reset(options={"arena_seed": 1, "arena_index": 2})
+        assert obs.shape == (39, 52, 3) and env.counters["service_retries"] == 1
+        assert wait_until(lambda: fake.resets == 2)  # both requests reached the simulator
+        assert env.step(0)[4].get("timeout") is None  # and the env goes on from the newest observation
 
 
 def test_reset_fails_clearly_when_nothing_takes_commands() -> None:

@@ -13,6 +13,7 @@ from pathlib import Path  # noqa: E402
 
 import matplotlib.image as mpimg  # noqa: E402
 import pytest  # noqa: E402
+from PIL import Image  # noqa: E402
 
 from sar_agent.bag import report  # noqa: E402
 from sar_agent.bag.reader import read_all  # noqa: E402
@@ -86,7 +87,7 @@ def test_episode_rows(result: dict) -> None:
 
 def test_outputs_exist_and_are_not_trivial(run: bagtools.WrittenRun, result: dict) -> None:
     out = run.folder / "report"
-    for name in ("finishing_steps", "epsilon", "trajectories", "camera_strip"):
+    for name in ("finishing_steps", "epsilon", "trajectories", "camera_strip", "paths"):
         path = out / f"{name}.png"
         assert result["figures"][name] == path.name
         image = mpimg.imread(path)
@@ -94,7 +95,11 @@ def test_outputs_exist_and_are_not_trivial(run: bagtools.WrittenRun, result: dic
         assert image.std() > 0.05  # drawn, not blank
     markdown = (out / "report.md").read_text()
     assert "| part |" in markdown and "| mode |" in markdown
-    assert markdown.count("](") == 4 and "![" in markdown
+    assert markdown.count("](") == 6 and "![" in markdown
+    # The animation: one frame per recorded camera frame of the shortest successful evaluation episode.
+    with Image.open(out / "episode.gif") as gif:
+        episode = report.pick_animated_episode(report.collect(run.folder, report.ReadReport(str(run.folder))).episodes)
+        assert gif.n_frames == episode.image_count and episode.success and episode.mode == "eval"
 
 
 def test_stdout_tables(run: bagtools.WrittenRun, tmp_path: Path,

@@ -12,6 +12,8 @@ Output (``--out``, default ``<bag>/report/``):
   average steps (all episodes), success rate, minimum steps among successes.
 - finishing_steps.png (Fig. 6/7), epsilon.png (Fig. 4), trajectories.png (Fig. 2: bird's-eye
   odometry over the arena drawn from arena_markers), camera_strip.png (Fig. 5).
+- paths.png: every evaluation episode's path over its own arena, successes apart from failures;
+  episode.gif: the shortest successful episode with frames, the camera beside the top view.
 - summary.json (per-episode rows and both tables) and report.md (tables + figures).
 
 Exit codes: 0 done (a partial bag too, with one line saying what was skipped); 2 not a bag,
@@ -49,7 +51,7 @@ from .reader import BagMessage, ReadReport, bag_topics, read_messages  # noqa: E
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 ODOM_TYPES = ("nav_msgs/msg/Odometry",)
 
-FIGURES = ("finishing_steps", "epsilon", "trajectories", "camera_strip")
+FIGURES = ("finishing_steps", "epsilon", "trajectories", "camera_strip", "paths", "episode")
 _CUBE, _SPHERE, _CYLINDER = 1, 2, 3
 _DELETE, _DELETEALL = 2, 3
 
@@ -60,6 +62,7 @@ class ReportConfig:
     max_steps: int | None = None  # None: the largest step count seen
     trajectories: int = 4  # panels in trajectories.png
     strip_frames: int = 8  # frames in camera_strip.png
+    animate: bool = True  # episode.gif (one frame per step: a few seconds of matplotlib per episode)
 
 
 @dataclass
@@ -363,6 +366,91 @@ def plot_trajectories(path: str | Path, data: RunData, count: int, out: Path) ->
     return _save(fig, out / "trajectories.png")
 
 
+def _odom_poses(path: str | Path, topics: Sequence[str], start: int, end: int) -> list[tuple[int, float, float,
+                                                                                           float]]:
+    """(log time, x, y, yaw) of each odometry message in (start, end]."""
+    poses = []
+    for m in read_messages(path, topics=list(topics), start_ns=start + 1, end_ns=end + 1):
+        pose = m.decode().pose.pose
+        poses.append((m.log_time_ns, float(pose.position.x), float(pose.position.y), _yaw(pose.orientation)))
+    return poses
+
+
+def plot_paths(path: str | Path, data: RunData, out: Path, panels: int = 10) -> str | None:
+    """paths.png: each evaluation episode's path over its own arena, successes first, then failures."""
+    evaluations = [e for e in data.episodes if e.mode not in ("train", "validate") and e.odom_count >= 2]
+    picks = ([e for e in evaluations if e.success] + [e for e in evaluations if not e.success])[:panels]
+    if not picks:
+        return None
+    columns = min(5, len(picks))
+    rows = -(-len(picks) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(2.6 * columns, 2.75 * rows), squeeze=False)
+    for ax in axes.flat[len(picks):]:
+        ax.set_axis_off()
+    for ax, ep in zip(axes.flat, picks):
+        _draw_arena(ax, _arena_at(data.arenas, ep.end_ns))
+        xy = _odom_xy(path, data.odom_topics, ep.start_ns, ep.end_ns)
+        color = "tab:green" if ep.success else "tab:red"
+        ax.plot(xy[:, 0], xy[:, 1], color=color, linewidth=1.4, zorder=3)
+        ax.plot(*xy[0], "o", color="black", markersize=3, zorder=4)
+        ax.set(xlim=(-1.05, 1.05), ylim=(-1.05, 1.05), aspect="equal", xticks=[], yticks=[])
+        shift = f", {ep.shift}" if ep.shift else ""
+        ax.set_title(f"{'reached' if ep.success else 'failed'} in {ep.steps} steps{shift}", fontsize=8, color=color)
+    reached = sum(1 for e in evaluations if e.success)
+    fig.suptitle(f"{reached} of {len(evaluations)} {picks[0].mode} episodes reached the victim (red disc); "
+                 "paths from the start (black dot)", fontsize=9)
+    return _save(fig, out / "paths.png")
+
+
+def pick_animated_episode(episodes: Sequence[Episode]) -> Episode | None:
+    """The shortest successful evaluation episode with camera frames (else any with frames)."""
+    framed = [e for e in episodes if e.image_count >= 2 and e.odom_count >= 2]
+    wins = sorted((e for e in framed if e.success and e.mode != "train"), key=lambda e: e.steps or 0)
+    return (wins or sorted((e for e in framed if e.success), key=lambda e: e.steps or 0) or framed or [None])[0]
+
+
+def animate_episode(path: str | Path, data: RunData, out: Path, fps: int = 6) -> str | None:
+    """episode.gif: one episode as the robot saw it (camera) beside the arena from above."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    ep = pick_animated_episode(data.episodes)
+    if ep is None:
+        return None
+    frames = [(m.log_time_ns, img) for m in read_messages(path, topics=list(data.image_topics),
+                                                          start_ns=ep.start_ns + 1, end_ns=ep.end_ns + 1)
+              if (img := _frame(m.decode())) is not None]
+    poses = _odom_poses(path, data.odom_topics, ep.start_ns, ep.end_ns)
+    if len(frames) < 2 or len(poses) < 2:
+        return None
+    times = [t for t, *_ in poses]
+    fig, (camera, top) = plt.subplots(1, 2, figsize=(6.4, 3.0), gridspec_kw={"width_ratios": [1.3, 1]})
+    shown = camera.imshow(frames[0][1], interpolation="nearest")
+    camera.set_axis_off()
+    _draw_arena(top, _arena_at(data.arenas, ep.end_ns))
+    top.set(xlim=(-1.05, 1.05), ylim=(-1.05, 1.05), aspect="equal", xticks=[], yticks=[])
+    trail, = top.plot([], [], color="tab:green", linewidth=1.3, zorder=3)
+    robot, = top.plot([], [], "o", color="tab:blue", markersize=5, zorder=4)
+    heading, = top.plot([], [], color="tab:blue", linewidth=1.5, zorder=4)
+    title = fig.suptitle("", fontsize=9)
+
+    def draw(index: int) -> tuple[Any, ...]:
+        when, image = frames[index]
+        seen = max(0, bisect.bisect_right(times, when) - 1)  # the newest pose at this frame
+        _, x, y, yaw = poses[seen]
+        shown.set_data(image)
+        trail.set_data([p[1] for p in poses[:seen + 1]], [p[2] for p in poses[:seen + 1]])
+        robot.set_data([x], [y])
+        heading.set_data([x, x + 0.12 * math.cos(yaw)], [y, y + 0.12 * math.sin(yaw)])
+        title.set_text(f"{ep.label()}: step {index} of {len(frames) - 1}")
+        return shown, trail, robot, heading, title
+
+    animation = FuncAnimation(fig, draw, frames=len(frames), blit=False)
+    target = out / "episode.gif"
+    animation.save(target, writer=PillowWriter(fps=fps), dpi=100)
+    plt.close(fig)
+    return target.name
+
+
 def _frame(msg: Any) -> np.ndarray | None:
     """An RGB uint8 array from a sensor_msgs/Image (any encoding the agent takes) or CompressedImage."""
     try:
@@ -446,6 +534,8 @@ def write_markdown(out: Path, bag: str, lines: list[str], figures: dict[str, str
         "epsilon": "Epsilon per training episode",
         "trajectories": "Bird's-eye odometry trajectories over the arena",
         "camera_strip": "Camera frames of one episode",
+        "paths": "Each evaluation episode's path over its arena",
+        "episode": "One successful episode: the camera beside the arena from above",
     }
     for key in FIGURES:
         name = figures.get(key)
@@ -467,6 +557,8 @@ def build(path: str | Path, out: Path, config: ReportConfig) -> tuple[dict[str, 
         "epsilon": plot_epsilon(eps, out),
         "trajectories": plot_trajectories(path, data, config.trajectories, out),
         "camera_strip": plot_camera_strip(path, data, config.strip_frames, out),
+        "paths": plot_paths(path, data, out),
+        "episode": animate_episode(path, data, out) if config.animate else None,
     }
     notes = notes_for(data, report)
     summary = {
@@ -490,6 +582,7 @@ def _parser() -> argparse.ArgumentParser:
                         help="training episodes per row of Table 1 (default 50, as the paper)")
     parser.add_argument("--max-steps", type=int, default=None,
                         help="finishing step drawn for failed episodes (default: largest seen)")
+    parser.add_argument("--no-animation", action="store_true", help="skip episode.gif")
     return parser
 
 
@@ -504,7 +597,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     path = Path(args.path)
     out = args.out or default_out(path)
-    config = ReportConfig(episodes_per_part=args.episodes_per_part, max_steps=args.max_steps)
+    config = ReportConfig(episodes_per_part=args.episodes_per_part, max_steps=args.max_steps,
+                          animate=not args.no_animation)
     try:
         _, lines = build(path, out, config)
     except BagError as exc:
