@@ -9,6 +9,7 @@ to be spun by someone else, in a background thread.
 from __future__ import annotations
 
 import math
+import os
 import re
 import threading
 import time
@@ -448,6 +449,7 @@ class RosEnv(gym.Env):
               ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self._arena = self._arenas.choose(seed, options)
+        self._check_alone()
         if self.config.reset_mode == MANUAL_RESET_MODE:
             first_stamp = self._wait_for_manual_reset()
         else:
@@ -460,6 +462,32 @@ class RosEnv(gym.Env):
         self._wait_for_command_subscriber()
         self._awaited_after_ns = self.stamp_ns = observation.stamp_ns
         return observation.image, self._info(observation)
+
+    def _check_alone(self) -> None:
+        """One camera and one odometry source on the graph, or the episode would mix two worlds.
+
+        Two sar graphs on one ROS domain hear each other: each simulator takes both agents'
+        commands and answers both agents' resets, and each agent takes both simulators' frames.
+        Fail at once with the remedy instead of training on that.
+        """
+        for topic in (self.config.subscribed_image_topic, self.config.odom_topic):
+            name = self.node.resolve_topic_name(topic)
+            publishers = self.node.count_publishers(name)
+            if publishers > 1:
+                domain = os.environ.get("ROS_DOMAIN_ID", "0")
+                raise RuntimeError(f"{publishers} publishers on {name}: another simulator or robot runs on this ROS "
+                                   f"domain (ROS_DOMAIN_ID={domain}); give each graph a domain of its own "
+                                   "(export ROS_DOMAIN_ID=<n> before starting it) or a namespace")
+
+    def _check_sole_commander(self) -> None:
+        """Lockstep: nobody but us publishes commands, or the simulator steps for none (every
+        command steps its world): stop the run with the remedy, the last checkpoint standing."""
+        publishers = self._command_pub.get_subscription_count() and self.node.count_publishers(
+            self._command_pub.topic_name)
+        if publishers > 1:
+            raise RuntimeError(f"{publishers} publishers on {self._command_pub.topic_name}: another node sends "
+                               "commands on this ROS domain, and in lockstep each would step the world; stop it "
+                               "(or give each graph a ROS_DOMAIN_ID of its own) and start the run again: it resumes")
 
     def _reset_simulator(self, appearance: tuple[str, str]) -> int:
         """Builds the chosen arena in sim_node; returns the stamp of its first observation."""
@@ -508,6 +536,8 @@ class RosEnv(gym.Env):
     def step_async(self, action: int) -> None:
         if self._tracker is None:
             raise RuntimeError("reset() must be called before step()")
+        if self.config.mode == LOCKSTEP:
+            self._check_sole_commander()
         if not self.action_space.contains(action):
             raise ValueError(f"action {action!r} is not in {self.action_space}")
         latest = self._latest_stamp_ns

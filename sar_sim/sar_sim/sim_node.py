@@ -202,8 +202,26 @@ class SimNode(Node):
     def _on_wheel_velocities(self, msg: Float64MultiArray) -> None:
         self._accept_command(msg, wheel_array_to_speeds, "wheel_velocities")
 
+    def _alone_commanding(self) -> bool:
+        """Lockstep: whether one publisher alone sends commands. Every command steps the world, so
+        with two (another agent, a teleop node, a bag being played) either one's commands would
+        change the other's run; rclpy tells no publisher apart per message, so then none steps it."""
+        if self.node_config.mode != LOCKSTEP:
+            return True  # realtime: the latest command from anyone, as a real robot takes it
+        publishers = sum(self.count_publishers(s.topic_name) for s in self.command_subscriptions)
+        if publishers <= 1:
+            return True
+        self.counters["foreign_commands"] += 1
+        self.get_logger().error(f"{publishers} nodes publish commands on this ROS domain: in lockstep each command "
+                                "steps the world, so none does until one is left (stop the others, or give each "
+                                f"graph a ROS_DOMAIN_ID of its own); {self.counters['foreign_commands']} ignored",
+                                throttle_duration_sec=2.0)
+        return False
+
     def _accept_command(self, msg: object, convert_command: object, topic: str) -> None:
         # A node never dies of its input: everything a callback can raise on bad data is caught here.
+        if not self._alone_commanding():
+            return
         try:
             speeds, clipped = convert_command(msg, self.sim_config.max_wheel_speed)
         except MessageError as error:

@@ -662,3 +662,56 @@ def test_launch_xml_names_real_executables_and_declared_parameters(tmp_path: Pat
         expected = {**yamls[name], **{k: yaml.safe_load(v) for k, v in overrides[name].items()}}
         for param, value in expected.items():
             assert declared[name][param] == value, (name, param, declared[name][param], value)
+
+
+# --- nobody else steps the world ---------------------------------------------------------------
+def sim_counters(node: Node, namespace: str, until, timeout: float = 10.0) -> dict[str, int]:  # noqa: ANN001
+    """The counters of the first sim/status message for which ``until`` holds."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    seen: list[dict[str, int]] = []
+
+    def on_status(msg: DiagnosticArray) -> None:
+        seen.append({kv.key: int(kv.value) for kv in msg.status[0].values if kv.value.lstrip("-").isdigit()})
+
+    node.create_subscription(DiagnosticArray, f"{namespace}/sim/status", on_status, 10)
+    assert wait_until(lambda: bool(seen) and until(seen[-1]), timeout), seen[-1:]
+    return seen[-1]
+
+
+def test_a_rogue_command_publisher_never_steps_a_lockstep_world(tmp_path: Path) -> None:
+    """Another node publishing cmd_vel at 50 Hz on the domain: the simulator steps for nobody while
+    two publish, and the agent stops with the remedy (its checkpoint would stand; the run resumes)."""
+    with sim_node(tmp_path / "sim.log", "-r", "__ns:=/rogue"), ros_graph() as (context, executor):
+        env = RosEnv(add_node(context, executor, "agent_probe", "/rogue"))
+        env.reset(options={"arena_seed": 0, "arena_index": 0})
+        steps = sum(1 for _ in range(5) if env.step(0)[4].get("timeout") is None)
+        rogue = add_node(context, executor, "rogue", "/rogue").create_publisher(Twist, "cmd_vel", qos.COMMAND_QOS)
+        stop_rogue = threading.Event()
+
+        def flood() -> None:
+            while not stop_rogue.wait(0.02):
+                rogue.publish(Twist())
+
+        threading.Thread(target=flood, daemon=True).start()
+        try:
+            assert wait_until(lambda: env.node.count_publishers("/rogue/cmd_vel") == 2)
+            with pytest.raises(RuntimeError, match="2 publishers on /rogue/cmd_vel: another node sends commands"):
+                env.step(0)
+            time.sleep(1.0)
+            counters = sim_counters(add_node(context, executor, "status_probe", "/rogue"),
+                                    "/rogue", lambda c: c.get("foreign_commands", 0) > 20)
+        finally:
+            stop_rogue.set()
+        assert counters["steps"] == steps == 5  # one world step per agent command, none for the rogue's
+
+
+def test_a_second_simulator_on_the_domain_stops_the_agent_with_the_remedy(tmp_path: Path) -> None:
+    with sim_node(tmp_path / "a.log", "-r", "__ns:=/twice"), sim_node(tmp_path / "b.log", "-r", "__ns:=/twice"), \
+            ros_graph() as (context, executor):
+        probe = add_node(context, executor, "agent_probe", "/twice")
+        env = RosEnv(probe)
+        assert wait_until(lambda: probe.count_publishers("/twice/image_raw") == 2, 20.0)
+        with pytest.raises(RuntimeError, match="2 publishers on /twice/image_raw: another simulator or robot runs on "
+                                               "this ROS domain .*export ROS_DOMAIN_ID"):
+            env.reset(options={"arena_seed": 0, "arena_index": 0})
