@@ -90,9 +90,7 @@ class LockstepClient:
                 # No step limit: episodes end here, every EPISODE_LENGTH steps, as on the core side.
                 self.env.reset(options={"arena_seed": SEED, "arena_index": i // EPISODE_LENGTH,
                                         "max_steps": 10**9})
-            *_, info = self.env.step(action_at(i))
-            if info.get("timeout"):
-                raise RuntimeError("sim_node sent no observation within the timeout")
+            self.env.step(action_at(i))  # SimulatorLost if sim_node sends no observation in time
         return steps / (time.perf_counter() - start)
 
     def close(self) -> None:

@@ -9,6 +9,7 @@
 # Environment, for seed sweeps and tests (defaults = the protocol):
 #   SAR_EVAL_SIZES="40 100"   the evaluations, in episodes each
 #   SAR_RANDOM_EPISODES=40    the random agent's episodes; 0 skips it (its 0 % does not depend on the seed)
+#   SAR_EVAL_MAX_STEPS=400    the step limit of evaluation and random episodes
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
@@ -21,19 +22,20 @@ else
 fi
 eval_sizes="${SAR_EVAL_SIZES:-40 100}"
 random_episodes="${SAR_RANDOM_EPISODES:-40}"
+eval_limit="max_steps:=${SAR_EVAL_MAX_STEPS:-400}"
 py="$here/../.venv/bin/python"
 start=$(date +%s)
 "$py" "$here/sar_launch.py" train --output-dir "$out" -p "$learner" -p episodes:=400 "$@"
 echo "training wall time: $(( $(date +%s) - start )) s" | tee "$out/train_wall_time.txt"
 for episodes in $eval_sizes; do
-  "$py" "$here/sar_launch.py" eval --output-dir "$out" -p "$learner" -p eval_episodes:="$episodes"
+  "$py" "$here/sar_launch.py" eval --output-dir "$out" -p "$learner" -p eval_episodes:="$episodes" -p "$eval_limit"
 done
 if [ -f "$out/best.pt" ]; then  # the run validated (e.g. preset strong_validated): its best weights too
   for episodes in $eval_sizes; do
     "$py" "$here/sar_launch.py" eval --output-dir "$out" -p "$learner" -p eval_episodes:="$episodes" \
-      -p checkpoint:="$out/best.pt"
+      -p checkpoint:="$out/best.pt" -p "$eval_limit"
   done
 fi
 if [ "$random_episodes" -gt 0 ]; then
-  "$py" "$here/sar_launch.py" random --output-dir "$out" -p eval_episodes:="$random_episodes"
+  "$py" "$here/sar_launch.py" random --output-dir "$out" -p eval_episodes:="$random_episodes" -p "$eval_limit"
 fi

@@ -5,8 +5,11 @@
     python launch_scripts/sar_launch.py eval  --output-dir runs/paper -p eval_episodes:=100
 
 Ctrl-C (SIGINT) or SIGTERM is forwarded to both nodes, which stop cleanly; the exit code is the
-agent's (0 when its episodes are done), or non-zero if either node failed. DDS is confined to
-this host unless ROS_AUTOMATIC_DISCOVERY_RANGE is already set (see README).
+agent's (0 when its episodes are done), or non-zero if either node failed for good. A node that
+dies is started again (``--max-restarts``, ``--respawn-delay``), as ROS launch's respawn: the agent
+notices a lost simulator and runs the broken episode again, a restarted agent resumes from its
+checkpoint. DDS is confined to this host unless ROS_AUTOMATIC_DISCOVERY_RANGE is already set
+(see README).
 """
 
 from __future__ import annotations
@@ -17,11 +20,16 @@ import signal
 import subprocess
 import sys
 import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 BIN = Path(sys.executable).parent
 EXPERIMENTS = Path(__file__).resolve().parent / "experiments"
 STOP_GRACE_S = 10.0
+INTERRUPTED = 130
+FINAL_AGENT_CODES = (0, 2, INTERRUPTED)  # agent_node.EXIT_CODES: done, needs its user, interrupted
 
 
 def ros_args(parameters: dict[str, str]) -> list[str]:
@@ -41,6 +49,41 @@ def parse_parameters(items: list[str]) -> dict[str, str]:
     return parameters
 
 
+@dataclass
+class Supervised:
+    """One node's process, started again after ``delay`` when it dies, at most ``max_restarts`` times
+    (as ROS launch's respawn, respawn_delay and respawn_max_retries)."""
+
+    name: str
+    argv: list[str]
+    max_restarts: int
+    delay: float
+    process: subprocess.Popen | None = None
+    restarts: int = 0
+    restart_at: float | None = None
+
+    def start(self) -> None:
+        self.process, self.restart_at = subprocess.Popen(self.argv), None
+
+    @property
+    def running(self) -> bool:
+        return self.process is not None and self.process.poll() is None
+
+    def schedule_restart(self, code: int) -> bool:
+        """After the process exited with ``code``: True if it will be started again."""
+        if self.restarts >= self.max_restarts:
+            return False
+        self.restarts += 1
+        self.restart_at = time.monotonic() + self.delay
+        print(f"sar_launch: {self.name} exited with code {code}; starting it again in {self.delay:g} s "
+              f"(restart {self.restarts} of {self.max_restarts})", file=sys.stderr, flush=True)
+        return True
+
+    def restart_if_due(self) -> None:
+        if self.restart_at is not None and time.monotonic() >= self.restart_at:
+            self.start()
+
+
 def stop(processes: list[subprocess.Popen]) -> None:
     for process in processes:
         if process.poll() is None:
@@ -54,6 +97,34 @@ def stop(processes: list[subprocess.Popen]) -> None:
             process.wait()
 
 
+def supervise(agent: Supervised, sim: Supervised, interrupted: Callable[[], bool]) -> int:
+    """Runs both nodes until the agent is done; a node that dies is started again (the simulator
+    whatever its exit code; the agent unless it exited 0, 130 or 2: done, interrupted, or a failure
+    a restart cannot cure). A restarted agent resumes from its checkpoint."""
+    agent.start()
+    sim.start()
+    code: int | None = None
+    while code is None:
+        time.sleep(0.2)
+        if interrupted():
+            code = INTERRUPTED
+            break
+        for node in (sim, agent):
+            node.restart_if_due()
+        if agent.restart_at is None and not agent.running:
+            returned = agent.process.returncode
+            if returned in FINAL_AGENT_CODES or not agent.schedule_restart(returned):
+                code = returned
+                if code not in (0, INTERRUPTED):
+                    print(f"sar_launch: agent_node failed with code {code}", file=sys.stderr)
+        if sim.restart_at is None and not sim.running and not sim.schedule_restart(sim.process.returncode):
+            print(f"sar_launch: sim_node exited with code {sim.process.returncode}, {sim.max_restarts} restarts "
+                  "used up", file=sys.stderr)
+            code = 1
+    stop([node.process for node in (agent, sim) if node.process is not None])
+    return code
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("mode", choices=["train", "eval", "random"])
@@ -62,6 +133,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="an agent_node parameter (repeatable)")
     parser.add_argument("-s", "--sim-param", action="append", default=[], metavar="NAME:=VALUE",
                         help="a sim_node parameter (repeatable)")
+    parser.add_argument("--max-restarts", type=int, default=5,
+                        help="how often a node that died is started again (0: never; default 5 per node)")
+    parser.add_argument("--respawn-delay", type=float, default=2.0, help="s before a dead node is started again")
     args = parser.parse_args(argv)
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -79,30 +153,19 @@ def main(argv: list[str] | None = None) -> int:
     if "mode" in sim_parameters:
         agent_parameters.setdefault("control_mode", sim_parameters["mode"])
 
-    sim = subprocess.Popen([str(BIN / "sim_node"), *ros_args(sim_parameters)])
-    agent = subprocess.Popen([str(BIN / "agent_node"), *ros_args(agent_parameters)])
-    processes = [agent, sim]
-    interrupted = False
-
-    def on_signal(signum: int, _frame: object) -> None:
-        nonlocal interrupted
-        interrupted = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    while not interrupted and agent.poll() is None and sim.poll() is None:
-        time.sleep(0.2)
-    sim_died = sim.poll() is not None and agent.poll() is None
-    stop(processes)
-    if interrupted:
+    # One id per launch: an evaluation agent restarted under it resumes instead of starting over.
+    agent_parameters.setdefault("launch_id", uuid.uuid4().hex[:12])
+    sim = Supervised("sim_node", [str(BIN / "sim_node"), *ros_args(sim_parameters)], args.max_restarts,
+                     args.respawn_delay)
+    agent = Supervised("agent_node", [str(BIN / "agent_node"), *ros_args(agent_parameters)], args.max_restarts,
+                       args.respawn_delay)
+    signals: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, _frame: signals.append(signum))
+    signal.signal(signal.SIGTERM, lambda signum, _frame: signals.append(signum))
+    code = supervise(agent, sim, lambda: bool(signals))
+    if code == INTERRUPTED and signals:
         print("sar_launch: interrupted; both nodes stopped", file=sys.stderr)
-        return 130
-    if sim_died:
-        print(f"sar_launch: sim_node exited early with code {sim.returncode}", file=sys.stderr)
-        return 1
-    if agent.returncode != 0:
-        print(f"sar_launch: agent_node failed with code {agent.returncode}", file=sys.stderr)
-    return agent.returncode
+    return code
 
 
 if __name__ == "__main__":

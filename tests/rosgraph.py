@@ -45,7 +45,10 @@ def ros_graph() -> Iterator[tuple[Context, SingleThreadedExecutor]]:
     finally:
         stop.set()
         thread.join(timeout=10.0)
+        # Before shutdown, which removes them from the executor: a node left undestroyed keeps its
+        # endpoints on the graph for as long as the process lives (the next test would see them).
+        nodes = list(executor.get_nodes())
         executor.shutdown(timeout_sec=5.0)
-        for node in list(executor.get_nodes()):
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=context)

@@ -30,9 +30,14 @@ sar_agent:
     pose_max_age: 0.5
     trained_horizontal_fov: 0.84
     observation_timeout: 5.0
+    reconnect_timeout: 600.0
+    service_timeout: 30.0
+    stale_endpoint_grace: 30.0
+    launch_id: ""
     observation_poll_period: 0.01
     image_width: 52
     image_height: 39
     record: light
     frames_every: 25
+    on_record_error: continue
     bag_dir: ""

@@ -2,7 +2,7 @@
      The same graph without `launch`: launch_scripts/sar_launch.py. -->
 <launch>
   <arg name="mode" default="train" description="train | eval | random"/>
-  <arg name="preset" default="paper" description="paper | strong | strong_dr (strong trained with domain randomization) | strong_validated (strong plus model selection, best.pt) | strong_augmented (strong on randomly shifted minibatches) | strong_slack (strong with a learner-side cost per step) | strong_nstep5 (strong on 5-step returns) | strong_nostall (strong without its learner-side cost for steps that left the robot stuck) (earlier variants: paper_gamma099 | strong_gamma099 | strong_single | strong_stacked | strong_4frames)"/>
+  <arg name="preset" default="paper" description="paper | strong | strong_dr (strong trained with domain randomization)"/>
   <arg name="episodes" default="400"/>
   <arg name="eval_episodes" default="40"/>
   <arg name="output_dir" default="runs/default"/>
@@ -10,11 +10,17 @@
   <!-- DDS stays on this host; widen it for a real robot (see README). -->
   <set_env name="ROS_AUTOMATIC_DISCOVERY_RANGE" value="LOCALHOST"/>
 
-  <node pkg="sar_sim" exec="sim_node" name="sar_sim" output="screen">
+  <!-- A simulator that dies is started again (at most 5 times); the agent notices it lost the
+       world, waits for it and runs the broken episode again from its start. -->
+  <node pkg="sar_sim" exec="sim_node" name="sar_sim" output="screen"
+        respawn="true" respawn_delay="2.0" respawn_max_retries="5">
     <param from="$(find-pkg-share sar_sim)/config/sim.yaml"/>
   </node>
 
-  <node pkg="sar_agent" exec="agent_node" name="sar_agent" output="screen">
+  <!-- launch restarts a node whatever its exit code, a finished agent too, so the agent ends the
+       launch instead: started again, it resumes from its checkpoint. (sar_launch.py restarts an
+       agent that failed, and only then.) -->
+  <node pkg="sar_agent" exec="agent_node" name="sar_agent" output="screen" on_exit="shutdown">
     <param from="$(find-pkg-share sar_agent)/config/agent.yaml"/>
     <param name="mode" value="$(var mode)"/>
     <param name="preset" value="$(var preset)"/>

@@ -2,7 +2,9 @@
 
 Thin adapter: parameters -> config dataclasses, a ``RosEnv`` on this node, the pure ``Runner`` in
 the main thread, and the node spun by an executor in a background thread. Exits 0 once its
-episodes are done, 1 on failure, 130 when interrupted (the last checkpoint stays valid).
+episodes are done, 130 when interrupted (the last checkpoint stays valid), 1 on a failure a
+restart may cure (a supervisor restarts it: it resumes), 2 on one only its user can cure (a bad
+parameter, a full disk): see EXIT_CODES.
 """
 
 from __future__ import annotations
@@ -20,11 +22,12 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from sar_agent.atomic import WriteError
 from sar_agent.bag import RecordPolicy
 from sar_agent.presets import PRESETS, learner_config
 from sar_agent.profiles import PROFILE_KEYS, ROBOT_PROFILES, SIM_TIME_PROFILES, profile
-from sar_agent.recording import EpisodeRecorder
-from sar_agent.ros_env import COMMAND_TYPES, RosEnv, RosEnvConfig, publish, recorded_topics
+from sar_agent.recording import CONTINUE, STOP, EpisodeRecorder, RecordingFailed
+from sar_agent.ros_env import COMMAND_TYPES, GraphConflict, RosEnv, RosEnvConfig, publish, recorded_topics
 from sar_agent.tables import summarize, table1, table1_cells, table2_cells, text
 from sar_agent.task import TaskConfig
 from sar_agent.trainer import EVAL_SEED_OFFSET, EVAL_STEP_LIMIT, EpisodeRecord, RunConfig, Runner, StepRecord
@@ -35,6 +38,13 @@ from sar_msgs_py.parameters import ParameterSpec, declare
 from sar_sim.randomization import SHIFTS
 
 ALL_SHIFTS, NOMINAL = "all", "nominal"
+EXIT_DONE, EXIT_FAILED, EXIT_NEEDS_USER, EXIT_INTERRUPTED = 0, 1, 2, 130
+# Failures a restart cannot cure: a parameter or checkpoint that does not fit, a file that cannot
+# be written, another graph on the ROS domain.
+NEEDS_USER = (ValueError, FileNotFoundError, WriteError, RecordingFailed, GraphConflict)
+EXIT_CODES = {EXIT_DONE: "its episodes are done", EXIT_FAILED: "failed; started again, it resumes",
+              EXIT_NEEDS_USER: "a bad parameter or a file it cannot write: restarting will not help",
+              EXIT_INTERRUPTED: "interrupted (Ctrl-C, SIGTERM); started again, it resumes"}
 
 
 def shift_list(value: str) -> list[str]:
@@ -56,8 +66,9 @@ _RUN, _ENV, _SIM_PROFILE = RunConfig(), RosEnvConfig(), profile("sar_sim")
 PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("robot_profile", "sar_sim", "whose topics and conventions: " + " | ".join(ROBOT_PROFILES)
                   + " (sets the defaults of " + ", ".join(PROFILE_KEYS) + ")"),
-    ParameterSpec("mode", _RUN.mode, "train | eval | random; exits 0 when its episodes are done, 1 on failure, "
-                  "130 when interrupted"),
+    ParameterSpec("mode", _RUN.mode, "train | eval | random; exits " + "; ".join(
+        f"{code} when {meaning}" if code == EXIT_DONE else f"{code}: {meaning}"
+        for code, meaning in EXIT_CODES.items())),
     ParameterSpec("preset", "paper", "learner preset: " + " | ".join(PRESETS)),
     ParameterSpec("experiment", "", "a registered experiment instead of the preset: a name in "
                   "launch_scripts/experiments/ (relative to the working directory) or a path to its YAML"),
@@ -78,6 +89,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("record", "light", "all | light (frames every frames_every-th training episode and in every "
                   "evaluation) | eval_only | off", any_type=True),  # `-p record:=off` arrives as YAML false
     ParameterSpec("frames_every", 25, "light: camera frames on every Nth training episode", 1, 1_000_000),
+    ParameterSpec("on_record_error", CONTINUE, f"a bag write that fails (full disk): {CONTINUE} (recording stops, "
+                  f"the run goes on; its summary says from which episode bags are missing) | {STOP} (the run stops)"),
     ParameterSpec("bag_dir", "", "bag folder; '' = bags/<run name>/<train|eval_N|random_N>"),
     ParameterSpec("control_mode", _SIM_PROFILE["control_mode"], "lockstep | realtime (must match sim_node's mode)"),
     ParameterSpec("control_period", _ENV.control_period, "s of sim time per action in realtime mode", 0.01, 10.0),
@@ -104,8 +117,18 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   0.001, 60.0),
     ParameterSpec("trained_horizontal_fov", _ENV.trained_horizontal_fov, "rad, the policy's camera: a robot camera "
                   "unlike it is reported", 0.1, 3.0),
-    ParameterSpec("observation_timeout", _ENV.observation_timeout, "wall s before a step is given up (the "
-                  "episode is truncated, the transition not stored)", 0.01, 600.0),
+    ParameterSpec("observation_timeout", _ENV.observation_timeout, "wall s before a step is given up: the "
+                  "simulator counts as lost, and the episode runs again from its start once it is back", 0.01, 600.0),
+    ParameterSpec("reconnect_timeout", _RUN.reconnect_timeout, "wall s the run waits for a lost simulator (with "
+                  "back-off), then fails (exit 1; it resumes when started again)", 0.0, 1e6),
+    ParameterSpec("service_timeout", _ENV.service_timeout, "wall s for one call of the simulator's reset or "
+                  "parameter service (asked again every 2 s)", 0.1, 600.0),
+    ParameterSpec("stale_endpoint_grace", _ENV.stale_endpoint_grace, "wall s a second camera, odometry or command "
+                  "publisher may stay on the graph (a node that died stays until its DDS lease ends) before the "
+                  "run stops", 0.0, 600.0),
+    ParameterSpec("launch_id", _RUN.launch_id, "eval / random: started again with the same launch_id (a "
+                  "supervisor's restart), an evaluation resumes where it stopped; '' = from its start "
+                  "(sar_launch.py sets one per launch)"),
     ParameterSpec("observation_poll_period", _ENV.observation_poll_period, "wall s a step polls for its "
                   "observation before it blocks (0 = block)", 0.0, 1.0),
     ParameterSpec("image_width", _ENV.image_width, "px, the network's input (frames are cropped to its aspect and "
@@ -142,7 +165,8 @@ class AgentNode(Node):
                                                   qos.AGENT_STATE_QOS)
         self._status_pub = self.create_publisher(DiagnosticArray, names.TOPIC_AGENT_STATUS, qos.AGENT_STATE_QOS)
         self.recorder = EpisodeRecorder(self.bag_folder, self.record_policy, recorded_topics(self.env_config),
-                                        self.resolve_topic_name)
+                                        self.resolve_topic_name, log_error=self.get_logger().error)
+        self.runner: Runner | None = None  # the run under way, whose summary notes where recording stopped
         self.env = RosEnv(self, self.env_config, TaskConfig(reach_distance=self.reach_distance),
                           tap=self.recorder.record)
         self.episodes_done: Counter[str] = Counter()
@@ -165,15 +189,20 @@ class AgentNode(Node):
         self.reach_distance = float(p["reach_distance"])
         self.record_policy = RecordPolicy(mode="off" if p["record"] is False else str(p["record"]),
                                           frames_every=int(p["frames_every"]))
+        self.on_record_error = str(p["on_record_error"])
+        if self.on_record_error not in (CONTINUE, STOP):
+            raise ValueError(f"on_record_error must be {CONTINUE} or {STOP}, got '{self.on_record_error}'")
         run = RunConfig(mode=str(p["mode"]), episodes=int(p["episodes"]), episodes_per_part=int(p["episodes_per_part"]),
                         eval_episodes=int(p["eval_episodes"]), max_steps=int(p["max_steps"]), seed=int(p["seed"]),
                         eval_seed=int(p["eval_seed"]), eval_epsilon=float(p["eval_epsilon"]),
                         output_dir=Path(p["output_dir"]), checkpoint=Path(p["checkpoint"]) if p["checkpoint"] else None,
-                        shift=shifts[0])
+                        shift=shifts[0], reconnect_timeout=float(p["reconnect_timeout"]),
+                        launch_id=str(p["launch_id"]))
         runs = [replace(run, shift=name) for name in shifts]
         env = RosEnvConfig(
             image_width=int(p["image_width"]), image_height=int(p["image_height"]), mode=str(p["control_mode"]),
             control_period=float(p["control_period"]), observation_timeout=float(p["observation_timeout"]),
+            service_timeout=float(p["service_timeout"]), stale_endpoint_grace=float(p["stale_endpoint_grace"]),
             observation_poll_period=float(p["observation_poll_period"]), reset_mode=str(p["reset_mode"]),
             wheel_radius=float(p["wheel_radius"]), wheel_separation=float(p["wheel_separation"]), sync=str(p["sync"]),
             pose_max_age=float(p["pose_max_age"]), trained_horizontal_fov=float(p["trained_horizontal_fov"]),
@@ -193,8 +222,29 @@ class AgentNode(Node):
         return runs, env, overrides
 
     # --- hooks: live state for plots and recorders -------------------------------------------
+    def on_run_start(self, mode: str, first_episode: int) -> None:
+        self.recorder.start(append=first_episode > 0)  # the invocation's first run opens its bag
+        self._check_recording()
+
     def on_episode_start(self, mode: str, episode: int) -> None:
         self.recorder.begin_episode(mode, episode)
+        self._check_recording()
+
+    def on_episode_broken(self, mode: str, episode: int) -> None:
+        self.recorder.discard_episode()
+
+    def _check_recording(self) -> None:
+        """A bag write failed (in whichever thread): noted once in the run's summary, and with
+        on_record_error:=stop the run stops here, in the training thread."""
+        recorder, runner = self.recorder, self.runner
+        if not recorder.failure or runner is None:
+            return
+        stopped = runner.faults["recording_stopped"]
+        if not stopped or stopped[-1]["error"] != recorder.failure:
+            mode, episode = recorder.stopped_at or ("", -1)
+            stopped.append({"mode": mode, "episode": episode, "error": recorder.failure})
+        if self.on_record_error == STOP:
+            raise RecordingFailed(recorder.failure)
 
     def on_step(self, record: StepRecord) -> None:
         values = {"mode": record.mode, "episode": record.episode, "step": record.step, "action": record.action,
@@ -204,6 +254,7 @@ class AgentNode(Node):
         msg = _status(names.STEP_STATUS_NAME, names.STEP_KEYS, values, record.stamp_ns)
         publish(self._step_pub, msg, self.context)  # the context may be shut down from outside
         self.recorder.record(names.TOPIC_AGENT_STEP, msg, record.stamp_ns)
+        self._check_recording()
 
     def on_episode_end(self, record: EpisodeRecord) -> None:
         values = {"mode": record.mode, "part": record.part, "episode": record.episode, "steps": record.steps,
@@ -218,6 +269,7 @@ class AgentNode(Node):
         self.recorder.record(names.TOPIC_AGENT_EPISODE, msg, stamp_ns)
         self.recorder.end_episode()
         self.episodes_done[record.mode] += 1
+        self._check_recording()
 
     def publish_status(self) -> None:
         """agent/status: what the env counted (frames, rejected messages, timeouts, commands), the
@@ -301,6 +353,7 @@ def _run(interrupts: InterruptOnce) -> int:
             for run in node.runs:  # one, or with shift:=all the nominal evaluation and one per shift
                 log(f"run: {run}")
                 runners.append(Runner(node.env, run, dqn, hooks=node, log=log, should_stop=stop_asked))
+                node.runner = runners[-1]
                 runners[-1].execute()
                 if not runners[-1].complete:
                     break
@@ -313,12 +366,12 @@ def _run(interrupts: InterruptOnce) -> int:
         for runner in runners:
             report(runner, log if rclpy.ok() else _console_log)
         if stopped:
-            code = 130
+            code = EXIT_INTERRUPTED
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130
+        code = EXIT_INTERRUPTED
     except Exception as error:  # noqa: BLE001 - report any failure as a clear line and a non-zero exit
         (node.get_logger().fatal if node else print)(f"agent failed: {type(error).__name__}: {error}")
-        code = 1
+        code = EXIT_NEEDS_USER if isinstance(error, NEEDS_USER) else EXIT_FAILED
     finally:
         interrupts.disarm()
         executor.shutdown()

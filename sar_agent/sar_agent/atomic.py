@@ -24,6 +24,9 @@ TEMP_SUFFIX = ".tmp"
 class WriteError(OSError):
     """A file could not be written; the message names it and says what to do."""
 
+    def __str__(self) -> str:  # the message alone (OSError would add "[Errno 28]" and the file again)
+        return self.strerror or super().__str__()
+
 
 def fsync_path(path: Path) -> None:
     """fsync a file's data, or a directory's entries.

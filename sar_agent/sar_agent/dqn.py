@@ -439,7 +439,6 @@ class DQNLearner:
         self.env_steps = 0
         self.gradient_steps = 0
         self.episodes_done = 0
-        self.episodes_discarded = 0
         self.last_train_env_step = -1  # guards against two updates for one env step
         self.last_target_sync_env_step = 0
 
@@ -485,16 +484,6 @@ class DQNLearner:
     def pending(self) -> deque[PendingStep]:
         """The steps whose n-step return is not complete yet."""
         return self.returns.pending
-
-    def discard_pending(self) -> None:
-        """The episode broke off (e.g. observation timeout) without a final transition.
-
-        The broken transition was never observed, so the pending steps are flushed with a
-        bootstrap from the last next_obs we did see; the episode is not counted as done
-        (the trainer retries it) but in ``episodes_discarded``.
-        """
-        self.returns.flush(bootstrap=True)
-        self.episodes_discarded += 1
 
     # -------------------------------------------------------------- learning
     def train_step_if_due(self) -> float | None:
@@ -636,7 +625,6 @@ class DQNLearner:
             "env_steps",
             "gradient_steps",
             "episodes_done",
-            "episodes_discarded",
             "last_train_env_step",
             "last_target_sync_env_step",
         )

@@ -22,6 +22,12 @@ from sar_sim.world import World, appearance_for
 Observation = np.ndarray  # HxWx3 uint8 camera image
 
 
+class SimulatorLost(RuntimeError):
+    """The world stopped answering part-way through an episode: its simulator (or a robot's
+    driver) died, restarted (its clock jumped back) or went silent. The episode cannot be
+    finished; a trainer redoes it from its start once the world is back (``Runner``)."""
+
+
 def observation_space(height: int, width: int) -> gym.spaces.Box:
     return gym.spaces.Box(low=0, high=255, shape=(height, width, 3), dtype=np.uint8)
 

@@ -7,13 +7,16 @@ in, the training thread records what goes out and opens and closes the files.
 
 from __future__ import annotations
 
+import shutil
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
+from sar_agent.atomic import WriteError, explain
 from sar_agent.bag import BagWriter, QosSpec, RecordPolicy
 from sar_msgs_py import names, qos
 
@@ -33,36 +36,66 @@ def qos_spec(profile: QoSProfile) -> QosSpec:
                    else "volatile")
 
 
+class RecordingFailed(OSError):
+    """Recording stopped on a failed write, and the run was asked to stop with it (on_record_error:=stop)."""
+
+
+CONTINUE, STOP = "continue", "stop"  # what a failed bag write does to the run: recording stops, or the run too
+
+
 class EpisodeRecorder:
     """``topics``: role (sar's topic name, what ``record`` is called with) -> (topic name, type name,
     offered QoS), so a robot's own topics (``/camera/image_color``, TwistStamped) are recorded as
-    they are on its graph; ``resolve`` expands relative names (the node's namespace)."""
+    they are on its graph; ``resolve`` expands relative names (the node's namespace).
+
+    ``start`` opens the bag: a resumed run continues it, a fresh one starts it afresh (an earlier
+    bag in the folder is moved to ``<folder>.previous``). Recording failure is not training
+    failure: a write that fails (a full disk, no permission) logs one error naming the file, the
+    free space and the remedy, and recording stops; ``failure`` and ``stopped_at`` say what and
+    where, for the run summary.
+    """
 
     def __init__(self, folder: Path, policy: RecordPolicy, topics: dict[str, tuple[str, str, QoSProfile]],
-                 resolve: Any = lambda name: name) -> None:
+                 resolve: Any = lambda name: name, log_error: Callable[[str], None] = print) -> None:
         self.policy = policy
         self.folder = folder
+        self.failure: str = ""  # why recording stopped ('' while it records)
+        self.stopped_at: tuple[str, int] | None = None  # (mode, episode) of the first episode not recorded
+        self._log_error = log_error
         self._lock = threading.Lock()
         self._writer: BagWriter | None = None
         self._episode: int | None = None
+        self._mode = ""
         self._is_eval = False
-        topics = {**topics, **AGENT_TOPICS}
-        self._names = {role: resolve(name) for role, (name, _, _) in topics.items()}
-        if policy.mode == "off":
-            return
-        self._writer = BagWriter()
-        self._writer.open(folder, append=True)  # a resumed run continues its bag
-        for role, (_, type_name, profile) in topics.items():
-            self._writer.add_topic(self._names[role], type_name, qos_spec(profile))
+        self._topics = {**topics, **AGENT_TOPICS}
+        self._names = {role: resolve(name) for role, (name, _, _) in self._topics.items()}
+
+    def start(self, append: bool) -> None:
+        """Opens the bag (once): ``append`` for a run that resumed, else afresh."""
+        with self._lock:
+            if self.policy.mode == "off" or self._writer is not None or self.failure:
+                return
+            try:
+                if not append and self.folder.is_dir() and any(self.folder.iterdir()):
+                    previous = self.folder.with_name(self.folder.name + ".previous")
+                    shutil.rmtree(previous, ignore_errors=True)
+                    self.folder.rename(previous)
+                writer = BagWriter()
+                writer.open(self.folder, append=True)
+                for role, (_, type_name, profile) in self._topics.items():
+                    writer.add_topic(self._names[role], type_name, qos_spec(profile))
+                self._writer = writer
+            except OSError as error:
+                self._fail(error, self.folder / "metadata.yaml")
 
     def begin_episode(self, mode: str, episode: int) -> None:
         with self._lock:
+            self._mode, self._episode = mode, episode
             if self._writer is None:
                 return
-            self._writer.end_file()  # an episode that never ended (an exception) is closed as it is
             # Validation episodes inside a training run are thinned like training ones.
-            self._episode, self._is_eval = episode, mode not in ("train", "validate")
-            self._writer.begin_file(label=f"{mode} {episode}")
+            self._is_eval = mode not in ("train", "validate")
+            self._guarded(lambda writer: (writer.end_file(), writer.begin_file(label=f"{mode} {episode}")))
 
     def record(self, topic: str, msg: Any, stamp_ns: int) -> None:
         with self._lock:
@@ -70,16 +103,41 @@ class EpisodeRecorder:
                 return
             if not self.policy.records(topic, self._episode, self._is_eval):
                 return
-            self._writer.write(self._names[topic], serialize_message(msg), stamp_ns)
+            self._guarded(lambda writer: writer.write(self._names[topic], serialize_message(msg), stamp_ns))
 
     def end_episode(self) -> None:
         with self._lock:
-            if self._writer is not None:
-                self._writer.end_file()  # finished, closed, listed in metadata.yaml
+            self._guarded(lambda writer: writer.end_file())  # finished, closed, listed in metadata.yaml
+            self._episode = None
+
+    def discard_episode(self) -> None:
+        """The episode broke off and runs again: its file is dropped (never listed, deleted)."""
+        with self._lock:
+            self._guarded(lambda writer: writer.discard_file())
             self._episode = None
 
     def close(self) -> None:
         with self._lock:
-            if self._writer is not None:
-                self._writer.close()
-                self._writer = None
+            self._guarded(lambda writer: writer.close())
+            self._writer = None
+
+    def _guarded(self, action: Callable[[BagWriter], Any]) -> None:
+        """``action(writer)``; a failed write stops recording (the run goes on) with one error line."""
+        if self._writer is None:
+            return
+        try:
+            action(self._writer)
+        except OSError as error:
+            current = self._writer.current_file or self.folder / "metadata.yaml"
+            self._writer.abandon()
+            self._writer = None
+            self._fail(error, Path(error.filename) if error.filename else current)
+
+    def _fail(self, error: OSError, path: Path) -> None:
+        explained = error if isinstance(error, WriteError) else explain(error, path)
+        self.failure = str(explained)
+        if self._episode is not None:
+            self.stopped_at = (self._mode, self._episode)
+        where = f" from {self._mode} episode {self._episode + 1} on" if self._episode is not None else ""
+        self._log_error(f"recording stopped{where}: {explained}; the run goes on without bags "
+                        "(on_record_error:=stop stops it instead)")

@@ -33,7 +33,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from sar_agent.envs import ArenaSequence, appearance_options, observation_space, task_for_episode
+from sar_agent.envs import ArenaSequence, SimulatorLost, appearance_options, observation_space, task_for_episode
 from sar_agent.task import ACTIONS, EpisodeTracker, TaskConfig
 from sar_msgs_py import epuck, names, qos
 from sar_msgs_py.conversions import (
@@ -61,8 +61,15 @@ RAW, COMPRESSED = "raw", "compressed"  # image_transport: image_topic, or image_
 # (a real robot, whose camera, driver and motion capture stamp on their own clocks).
 EXACT, LATEST = "exact", "latest"
 SERVICE_RETRY_SEC = 2.0  # wall s without an answer before a service request is sent again
+# A topic's stamps going back by more than this: its publisher restarted (a new simulator's clock
+# starts at 0), and the episode under way is lost.
+CLOCK_JUMP_BACK_SEC = 0.5
 # Called with every message the env receives or sends, for a recorder: (topic, message, stamp_ns).
 MessageTap = Callable[[str, Any, int], None]
+
+
+class GraphConflict(RuntimeError):
+    """Another graph's nodes on this ROS domain (a second camera, odometry or command source)."""
 
 
 def publish(publisher: Any, msg: Any, context: Any) -> None:
@@ -104,6 +111,9 @@ class RosEnvConfig:
     # thread that blocks that long wakes on a cold vCPU (see sar_msgs_py.waiting); 0 = block.
     observation_poll_period: float = 0.01
     service_timeout: float = 30.0  # s of wall time for the simulator's reset/parameter services
+    # s of wall time a second camera, odometry or command publisher may stay before the run stops:
+    # a node killed without a goodbye stays on the DDS graph until its lease runs out (Fast DDS: 20 s).
+    stale_endpoint_grace: float = 30.0
     sim_node: str = names.SIM_NODE_NAME  # whose seed/arena_index parameters pick the arena
     # service: sim_node builds the episode's arena (reset service, seed/arena_index parameters).
     # manual: a real robot; reset stops it and waits until someone repositions it and calls the
@@ -124,6 +134,8 @@ class RosEnvConfig:
                 raise ValueError(f"{name} must not be empty")
         if self.observation_timeout <= 0 or self.service_timeout <= 0 or self.control_period <= 0:
             raise ValueError("timeouts and control_period must be positive")
+        if not self.stale_endpoint_grace >= 0:
+            raise ValueError(f"stale_endpoint_grace must be >= 0 s, got {self.stale_endpoint_grace}")
         if not 0.0 <= self.observation_poll_period <= 1.0:
             raise ValueError(f"observation_poll_period must be in [0, 1] s, got {self.observation_poll_period}")
         if not (self.wheel_radius > 0 and self.wheel_separation > 0 and self.pose_max_age > 0):
@@ -232,6 +244,9 @@ class RosEnv(gym.Env):
         self._latest_pose: tuple[int, tuple[float, float, float]] | None = None  # latest sync: (stamp, pose)
         self._latest_victim: tuple[float, float] | None = None
         self._newest_stamp_ns = -1  # of any observation message: where a manual reset starts after
+        self._newest_by_topic: dict[str, int] = {}  # to notice a publisher whose clock restarted
+        self._clock_jump: str = ""  # what noticed it, until reconnect()
+        self._discarding = False  # reconnect() drains what the lost world left queued
         self._tracker: EpisodeTracker | None = None
         self._awaited_after_ns = -1
         self._awaited_from_ns = 0
@@ -289,8 +304,17 @@ class RosEnv(gym.Env):
         elif len(self._partial) > 64:  # a topic went silent: do not grow without bound
             self._partial.pop(min(self._partial))
 
-    def _seen(self, stamp_ns: int) -> None:
+    def _seen(self, topic: str, stamp_ns: int) -> bool:
+        """Notes a message's stamp; False (and the world counts as lost) if its topic's clock went back."""
+        newest = self._newest_by_topic.get(topic, -1)
+        if newest - stamp_ns > CLOCK_JUMP_BACK_SEC * 1e9:
+            self.counters["clock_jumps"] += 1
+            self._clock_jump = (f"the clock of {topic} jumped back from {newest / 1e9:.3f} s to "
+                                f"{stamp_ns / 1e9:.3f} s: the simulator restarted")
+            return False
+        self._newest_by_topic[topic] = max(newest, stamp_ns)
         self._newest_stamp_ns = max(self._newest_stamp_ns, stamp_ns)
+        return True
 
     def _on_image(self, msg: Image) -> None:
         self._accept_frame(msg, image_to_input)
@@ -301,14 +325,17 @@ class RosEnv(gym.Env):
     def _accept_frame(self, msg: Any, to_input: Callable[[Any, int, int], np.ndarray]) -> None:
         """Any size and encoding: decoded, cropped to the policy's aspect and area-resized
         (sar_msgs_py.images.fit, the simulator's own downsampling)."""
+        if self._discarding:
+            return
         try:
             image = to_input(msg, self.config.image_height, self.config.image_width)
         except MessageError as error:
             return self._reject(names.TOPIC_IMAGE, error)
         stamp = time_to_nanoseconds(msg.header.stamp)
+        if not self._seen(names.TOPIC_IMAGE, stamp):
+            return
         self.counters["frames"] += 1
         self._emit(names.TOPIC_IMAGE, msg, stamp)
-        self._seen(stamp)
         if self._sync == EXACT:
             return self._store(stamp, image=image)
         if self._latest_pose is None or self._latest_victim is None:
@@ -326,19 +353,24 @@ class RosEnv(gym.Env):
             self._latest = _Observation(stamp, image, pose, self._latest_victim)
 
     def _on_odom(self, msg: Odometry) -> None:
+        if self._discarding:
+            return
         try:
             pose = pose_to_xy_yaw(msg.pose.pose)
         except MessageError as error:
             return self._reject(names.TOPIC_ODOM, error)
         stamp = time_to_nanoseconds(msg.header.stamp)
+        if not self._seen(names.TOPIC_ODOM, stamp):
+            return
         self._emit(names.TOPIC_ODOM, msg, stamp)
-        self._seen(stamp)
         if self._sync == EXACT:
             self._store(stamp, robot_pose=pose)
         else:
             self._latest_pose = (stamp, pose)
 
     def _on_victim(self, msg: PoseStamped) -> None:
+        if self._discarding:
+            return
         try:
             x, y, _ = pose_to_xy_yaw(msg.pose)
         except MessageError as error:
@@ -381,6 +413,8 @@ class RosEnv(gym.Env):
         deadline, poll_end = start + timeout, start + self.config.observation_poll_period
         while True:
             self._check_running()
+            if self._clock_jump:
+                raise SimulatorLost(self._clock_jump)
             if self._latest is not None and predicate(self._latest):
                 return self._latest
             now = time.monotonic()
@@ -403,8 +437,8 @@ class RosEnv(gym.Env):
         """
         if not client.wait_for_service(timeout_sec=self.config.service_timeout):
             self._check_running()
-            raise TimeoutError(f"{what}: service {client.srv_name} not available after "
-                               f"{self.config.service_timeout} s (is sim_node running?)")
+            raise SimulatorLost(f"{what}: service {client.srv_name} not available after "
+                                f"{self.config.service_timeout} s (is sim_node running?)")
         done = threading.Event()  # set by whichever request is answered first
         deadline = time.monotonic() + self.config.service_timeout
         sent: list[Any] = []
@@ -415,7 +449,8 @@ class RosEnv(gym.Env):
             while not done.wait(min(0.1, max(0.0, resend_at - time.monotonic()))):
                 self._check_running()
                 if time.monotonic() >= deadline:
-                    raise TimeoutError(f"{what}: no answer from {client.srv_name} in {self.config.service_timeout} s")
+                    raise SimulatorLost(f"{what}: no answer from {client.srv_name} in "
+                                        f"{self.config.service_timeout} s")
                 if time.monotonic() >= resend_at:
                     break
             if done.is_set():
@@ -456,7 +491,7 @@ class RosEnv(gym.Env):
             first_stamp = self._reset_simulator(appearance_options(options))
         observation = self._wait_for(lambda o: o.stamp_ns >= first_stamp, self.config.observation_timeout)
         if observation is None:
-            raise TimeoutError(f"no observation after reset within {self.config.observation_timeout} s")
+            raise SimulatorLost(f"no observation after reset within {self.config.observation_timeout} s")
         self._tracker = EpisodeTracker(task_for_episode(self.task_config, options), observation.robot_pose[:2],
                                        observation.victim_xy)
         self._wait_for_command_subscriber()
@@ -468,26 +503,58 @@ class RosEnv(gym.Env):
 
         Two sar graphs on one ROS domain hear each other: each simulator takes both agents'
         commands and answers both agents' resets, and each agent takes both simulators' frames.
-        Fail at once with the remedy instead of training on that.
+        Fail with the remedy instead of training on that.
         """
+        domain = os.environ.get("ROS_DOMAIN_ID", "0")
         for topic in (self.config.subscribed_image_topic, self.config.odom_topic):
-            name = self.node.resolve_topic_name(topic)
-            publishers = self.node.count_publishers(name)
-            if publishers > 1:
-                domain = os.environ.get("ROS_DOMAIN_ID", "0")
-                raise RuntimeError(f"{publishers} publishers on {name}: another simulator or robot runs on this ROS "
-                                   f"domain (ROS_DOMAIN_ID={domain}); give each graph a domain of its own "
-                                   "(export ROS_DOMAIN_ID=<n> before starting it) or a namespace")
+            self._wait_until_alone(self.node.resolve_topic_name(topic), lambda name, count: (
+                f"{count} publishers on {name}: another simulator or robot runs on this ROS domain "
+                f"(ROS_DOMAIN_ID={domain}); give each graph a domain of its own (export ROS_DOMAIN_ID=<n> "
+                "before starting it) or a namespace"))
 
     def _check_sole_commander(self) -> None:
         """Lockstep: nobody but us publishes commands, or the simulator steps for none (every
         command steps its world): stop the run with the remedy, the last checkpoint standing."""
-        publishers = self._command_pub.get_subscription_count() and self.node.count_publishers(
-            self._command_pub.topic_name)
-        if publishers > 1:
-            raise RuntimeError(f"{publishers} publishers on {self._command_pub.topic_name}: another node sends "
-                               "commands on this ROS domain, and in lockstep each would step the world; stop it "
-                               "(or give each graph a ROS_DOMAIN_ID of its own) and start the run again: it resumes")
+        if self._command_pub.get_subscription_count():
+            self._wait_until_alone(self._command_pub.topic_name, lambda name, count: (
+                f"{count} publishers on {name}: another node sends commands on this ROS domain, and in "
+                "lockstep each would step the world; stop it (or give each graph a ROS_DOMAIN_ID of its own) "
+                "and start the run again: it resumes"))
+
+    def _wait_until_alone(self, name: str, problem: Callable[[str, int], str]) -> None:
+        """Until one publisher is left on ``name``; GraphConflict(problem) after stale_endpoint_grace.
+
+        Why wait: a node that was killed (a simulator restarted under a supervisor) stays on the
+        graph until its DDS lease runs out, though it publishes nothing any more.
+        """
+        deadline = None
+        while (count := self.node.count_publishers(name)) > 1:
+            now = time.monotonic()
+            if deadline is None:
+                deadline = now + self.config.stale_endpoint_grace
+                self.node.get_logger().warn(f"{count} publishers on {name}: waiting up to "
+                                            f"{self.config.stale_endpoint_grace:.0f} s in case one belongs to a node "
+                                            "that died (it stays on the graph until its DDS lease runs out)")
+            if now >= deadline:
+                raise GraphConflict(problem(name, count))
+            self._check_running()
+            time.sleep(0.1)
+
+    def reconnect(self) -> None:
+        """Forget the lost world: what it left queued, its clock, the appearance it was set to.
+        The next ``reset`` then starts on whatever simulator answers now."""
+        self._discarding = True
+        try:
+            while self._waiter.take_all():
+                pass
+        finally:
+            self._discarding = False
+        self._partial, self._latest = {}, None
+        self._latest_pose, self._latest_victim = None, None
+        self._newest_stamp_ns, self._newest_by_topic, self._clock_jump = -1, {}, ""
+        self._appearance_sent = ("", "")  # a new simulator starts with its defaults
+        self._tracker = None
+        self.counters["reconnects"] += 1
 
     def _reset_simulator(self, appearance: tuple[str, str]) -> int:
         """Builds the chosen arena in sim_node; returns the stamp of its first observation."""
@@ -529,13 +596,15 @@ class RosEnv(gym.Env):
         while self._command_pub.get_subscription_count() == 0:
             self._check_running()
             if time.monotonic() >= deadline:
-                raise TimeoutError(f"nothing subscribes to {self._command_pub.topic_name} after "
-                                   f"{self.config.service_timeout} s (is sim_node running?)")
+                raise SimulatorLost(f"nothing subscribes to {self._command_pub.topic_name} after "
+                                    f"{self.config.service_timeout} s (is sim_node running?)")
             time.sleep(0.005)
 
     def step_async(self, action: int) -> None:
         if self._tracker is None:
             raise RuntimeError("reset() must be called before step()")
+        if not self.node.context.ok():  # Ctrl-C: a shutdown, before any graph query fails on the context
+            raise ExternalShutdownException()
         if self.config.mode == LOCKSTEP:
             self._check_sole_commander()
         if not self.action_space.contains(action):
@@ -571,15 +640,8 @@ class RosEnv(gym.Env):
             start = self._awaited_from_ns
             observation = self._wait_for(lambda o: o.stamp_ns >= start, self.config.observation_timeout)
         if observation is None:
-            # The episode ends here; the trainer does not store the transition that spans the gap.
             self.counters["observation_timeouts"] += 1
-            self.node.get_logger().error(f"no observation within {self.config.observation_timeout} s: "
-                                         "episode truncated", throttle_duration_sec=2.0)
-            last = self._latest
-            info = self._info(last) if last else {}
-            info["timeout"] = True
-            empty = np.zeros(self.observation_space.shape, np.uint8)
-            return (last.image if last else empty), 0.0, False, True, info
+            raise SimulatorLost(f"no observation within {self.config.observation_timeout} s of a command")
         self._awaited_after_ns = self.stamp_ns = observation.stamp_ns
         outcome = self._tracker.update(observation.robot_pose[:2], observation.victim_xy)
         return observation.image, outcome.reward, outcome.success, outcome.truncated, self._info(observation)

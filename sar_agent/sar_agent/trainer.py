@@ -28,6 +28,7 @@ from sar_agent.checkpoint import (
     set_generator_state,
 )
 from sar_agent.dqn import DQNConfig, DQNLearner, epsilon_at, saved_config
+from sar_agent.envs import SimulatorLost
 from sar_agent.replay import ReplayJournal
 from sar_agent.tables import number, rate, summarize, table1
 from sar_agent.task import stalled
@@ -40,6 +41,8 @@ BEST_NAME = "best.pt"  # the weights that did best in validation (DQNConfig.vali
 EVAL_SEED_OFFSET = 1_000_000  # evaluation arenas come from a seed training never uses
 VALIDATION_SEED_OFFSET = 2_000_000  # nor evaluation
 EVAL_STEP_LIMIT = 400  # the paper's evaluation episodes
+# Wall s between two attempts to run a broken episode again: doubling from the first to the longest.
+RECONNECT_FIRST_PAUSE_SEC, RECONNECT_LONGEST_PAUSE_SEC = 1.0, 30.0
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,10 @@ class RunConfig:
     output_dir: Path = Path("runs/default")
     checkpoint: Path | None = None  # weights to evaluate (eval mode); default: output_dir/checkpoint.pt
     shift: str = ""  # eval / random: the simulator's evaluation shift (sar_sim.randomization.SHIFTS); '' = none
+    reconnect_timeout: float = 600.0  # wall s a run waits for a lost simulator (then it fails, resumable)
+    # eval / random: an evaluation started again with the same launch_id (a supervisor's restart of
+    # a dead agent) resumes where it stopped; '' = always from its first episode. Training always resumes.
+    launch_id: str = ""
 
     def __post_init__(self) -> None:
         if self.mode not in (TRAIN, EVAL, RANDOM):
@@ -66,6 +73,8 @@ class RunConfig:
             raise ValueError("episode counts and max_steps must be non-negative (episodes_per_part positive)")
         if not 0.0 <= self.eval_epsilon <= 1.0:
             raise ValueError(f"eval_epsilon must be in [0, 1], got {self.eval_epsilon}")
+        if not self.reconnect_timeout >= 0:
+            raise ValueError(f"reconnect_timeout must be >= 0 s, got {self.reconnect_timeout}")
 
     @property
     def step_limit(self) -> int:
@@ -162,18 +171,32 @@ class EpisodeRecord:
     steps_per_second: float
     wall_time: float  # s, this episode
     final_distance: float
-    timed_out: bool = False  # an observation never came: the episode was cut short
     shift: str = ""  # the simulator's evaluation shift ('' = none)
+
+    @classmethod
+    def from_dict(cls, row: dict[str, Any]) -> EpisodeRecord:
+        """From ``asdict`` (a checkpoint's records); fields it no longer has are dropped (timed_out:
+        an episode the world broke off is now run again instead of being recorded short)."""
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in row.items() if k in known})
 
 
 class RunHooks(Protocol):
+    def on_run_start(self, mode: str, first_episode: int) -> None: ...  # after resuming (0: a fresh run)
     def on_episode_start(self, mode: str, episode: int) -> None: ...  # before the env resets
     def on_step(self, record: StepRecord) -> None: ...
     def on_episode_end(self, record: EpisodeRecord) -> None: ...
+    def on_episode_broken(self, mode: str, episode: int) -> None: ...  # the world was lost: it runs again
 
 
 class NoHooks:
+    def on_run_start(self, mode: str, first_episode: int) -> None:
+        pass
+
     def on_episode_start(self, mode: str, episode: int) -> None:
+        pass
+
+    def on_episode_broken(self, mode: str, episode: int) -> None:
         pass
 
     def on_step(self, record: StepRecord) -> None:
@@ -202,8 +225,7 @@ def format_episode(record: EpisodeRecord, total: int, eta_seconds: float) -> str
     return (f"[{record.mode}] part {record.part + 1} ep {record.episode + 1:4d}/{total} "
             f"eps {record.epsilon:.2f} steps {record.steps:4d} success {int(record.success)} "
             f"return {record.episode_return:8.2f} loss {record.loss:8.4f} "
-            f"{record.steps_per_second:6.1f} steps/s ETA {eta_seconds / 60:5.1f} min"
-            + (" (observation timeout)" if record.timed_out else ""))
+            f"{record.steps_per_second:6.1f} steps/s ETA {eta_seconds / 60:5.1f} min")
 
 
 def write_episode_log(path: Path, records: list[EpisodeRecord]) -> None:
@@ -276,8 +298,13 @@ class RunFiles:
         """train -> episodes; eval with 40 episodes -> eval_40 (eval_40_eps0.05 when not greedy)."""
         return "episodes" if self.run.mode == TRAIN else self.run.run_stem
 
+    @property
+    def progress(self) -> Path:
+        """eval / random: where the episodes done so far are kept, for a restart with the same launch_id."""
+        return self.run.output_dir / f"{self.log_stem}_progress.json"
+
     def save(self, learner: DQNLearner, records: list[EpisodeRecord], next_episode: int,
-             selection: ModelSelection, replay_changed: bool = True) -> None:
+             selection: ModelSelection, faults: dict[str, list[Any]], replay_changed: bool = True) -> None:
         """The checkpoint, after the replay journal: a crash in between leaves a journal segment the
         checkpoint does not reference, which restore ignores. ``replay_changed=False`` after a
         validation, which stores nothing."""
@@ -287,7 +314,18 @@ class RunFiles:
             "learner": learner.state_dict(include_replay_storage=False),
             "records": [asdict(r) for r in records], "next_episode": next_episode,
             "validation_records": [asdict(r) for r in selection.records],
-            "validations": selection.validations})
+            "validations": selection.validations, "faults": faults})
+
+    def save_progress(self, state: dict[str, Any]) -> None:
+        write_text_atomically(self.progress, json.dumps(state))
+
+    def load_progress(self, launch_id: str) -> dict[str, Any] | None:
+        """The progress an earlier start of this launch left, or None (another launch: start afresh)."""
+        try:
+            state = json.loads(self.progress.read_text())
+        except (OSError, ValueError):
+            return None
+        return state if launch_id and state.get("launch_id") == launch_id else None
 
     def write_log(self, records: list[EpisodeRecord], name: str | None = None) -> None:
         write_episode_log(self.run.output_dir / f"{name or self.log_stem}.csv", records)
@@ -305,7 +343,13 @@ class RunFiles:
 
 @dataclass
 class Runner:
-    """Runs one mode of the protocol on an env: the episode loop; resumable in train mode."""
+    """Runs one mode of the protocol on an env: the episode loop; resumable in train mode.
+
+    An episode the world breaks off (``SimulatorLost``: the simulator died, restarted or went
+    silent) leaves nothing behind: the learner goes back to the state it began the episode with
+    (in training: the last checkpoint, exactly what a restarted agent resumes from), and the
+    episode runs again from its start once the simulator is back.
+    """
 
     env: Any
     run: RunConfig
@@ -314,6 +358,9 @@ class Runner:
     log: Callable[[str], None] = print
     should_stop: Callable[[], bool] = lambda: False
     records: list[EpisodeRecord] = field(default_factory=list)
+    # What went wrong and cost time, not results: interruptions (episodes run again after the
+    # simulator was lost) and recording_stopped (where bags stop, added by the recorder's owner).
+    faults: dict[str, list[Any]] = field(default_factory=lambda: {"interruptions": [], "recording_stopped": []})
 
     def __post_init__(self) -> None:
         self.files = RunFiles(self.run)
@@ -336,35 +383,58 @@ class Runner:
 
     # --- set-up ---------------------------------------------------------------------------
     def prepare(self) -> None:
-        """Resume a training run from its checkpoint, or load the weights to evaluate."""
+        """Resume a training run from its checkpoint (a fresh one writes its first checkpoint, the
+        state a broken first episode goes back to), or load the weights to evaluate."""
         path = self.files.checkpoint
         if self.run.mode == TRAIN:
             for leftover in remove_interrupted_saves(path):
                 self.log(f"removed {leftover.name}, left by an interrupted checkpoint save")
             if path.exists():
-                payload = load_checkpoint(path)
-                self.learner.load_state_dict(payload["learner"], journal=self.files.journal)
-                self.records = [EpisodeRecord(**row) for row in payload["records"]]
-                self.selection.records = [EpisodeRecord(**row) for row in payload.get("validation_records", [])]
-                self.selection.validations = list(payload.get("validations", []))
-                self.next_episode = int(payload["next_episode"])
+                self._load_training_state()
                 self.log(f"resumed from {path} at episode {self.next_episode} "
                          f"({len(self.learner.replay)} transitions in replay)")
-        elif self.run.mode == EVAL:
-            source = self.run.checkpoint or path
-            if not source.exists():
-                raise FileNotFoundError(f"no checkpoint to evaluate at {source}")
-            self.learner = learner_from_checkpoint(source, self.dqn)
-            self.log(f"evaluating {source} (preset {self.learner.cfg.preset})")
+            else:
+                self._persist()
+        else:
+            if self.run.mode == EVAL:
+                source = self.run.checkpoint or path
+                if not source.exists():
+                    raise FileNotFoundError(f"no checkpoint to evaluate at {source}")
+                self.learner = learner_from_checkpoint(source, self.dqn)
+                self.log(f"evaluating {source} (preset {self.learner.cfg.preset})")
+            self._resume_evaluation()
+
+    def _load_training_state(self) -> None:
+        payload = load_checkpoint(self.files.checkpoint)
+        self.learner.load_state_dict(payload["learner"], journal=self.files.journal)
+        self.records = [EpisodeRecord.from_dict(row) for row in payload["records"]]
+        self.selection.records = [EpisodeRecord.from_dict(row) for row in payload.get("validation_records", [])]
+        self.selection.validations = list(payload.get("validations", []))
+        self.next_episode = int(payload["next_episode"])
+        self.faults = {**self.faults, **payload.get("faults", {})}
+
+    def _resume_evaluation(self) -> None:
+        """eval / random started again by the same launch (a restarted agent): on from where it stopped."""
+        progress = self.files.load_progress(self.run.launch_id)
+        if progress is None:
+            return
+        self.records = [EpisodeRecord.from_dict(row) for row in progress["records"]]
+        self.next_episode = len(self.records)
+        self.faults = progress["faults"]
+        self._set_generators(progress["generators"])
+        self.log(f"resumed {self.log_stem} at episode {self.next_episode} ({self.files.progress.name})")
 
     # --- the loop -------------------------------------------------------------------------
     def execute(self) -> list[EpisodeRecord]:
         self.prepare()
+        self.hooks.on_run_start(self.run.mode, self.next_episode)
         total, started = self.run.episode_count, time.perf_counter()
         done_at_start = self.next_episode
         while not self.should_stop() and self._validate_if_due() and self.next_episode < total:
-            record = self._run_episode(self.next_episode, self.run.mode, self._epsilon(self.next_episode),
-                                       self.run.arena_seed, self.run.step_limit)
+            record = self._whole_episode(self.next_episode, self.run.mode, self._epsilon(self.next_episode),
+                                         self.run.arena_seed, self.run.step_limit)
+            if record is None:
+                break
             self.records.append(record)
             self.next_episode += 1
             self._persist()
@@ -380,6 +450,74 @@ class Runner:
     def complete(self) -> bool:
         """Every episode of the run done, and every validation due (a stop can come before either)."""
         return self.next_episode >= self.run.episode_count and self.selection.due(self.next_episode) is None
+
+    # --- a lost world ----------------------------------------------------------------------
+    def _whole_episode(self, episode: int, mode: str, epsilon: float, arena_seed: int, step_limit: int,
+                       part: int | None = None) -> EpisodeRecord | None:
+        """One episode, run again from its start for as long as the world breaks it off (up to
+        reconnect_timeout); None when the run is asked to stop while it waits."""
+        lost: SimulatorLost | None = None
+        lost_since, pause = 0.0, RECONNECT_FIRST_PAUSE_SEC
+        while True:
+            generators = self._generators()
+            try:
+                record = self._run_episode(episode, mode, epsilon, arena_seed, step_limit, part)
+                break
+            except SimulatorLost as error:
+                self.hooks.on_episode_broken(mode, episode)
+                self._rewind(mode, generators)
+                if lost is None:
+                    lost, lost_since = error, time.monotonic()
+                    self.log(f"[{mode}] episode {episode + 1} broken off: {error}. Waiting up to "
+                             f"{self.run.reconnect_timeout:.0f} s for the simulator (its reset service and "
+                             "observations); the episode then runs again from its start")
+                if time.monotonic() - lost_since > self.run.reconnect_timeout:
+                    raise TimeoutError(f"the simulator did not come back within {self.run.reconnect_timeout:.0f} s "
+                                       f"({lost}); start the run again once it runs: it resumes from its last "
+                                       "checkpoint") from error
+                if not self._pause(pause):
+                    return None
+                pause = min(2.0 * pause, RECONNECT_LONGEST_PAUSE_SEC)
+                if hasattr(self.env, "reconnect"):
+                    self.env.reconnect()
+        if lost is not None:
+            waited = time.monotonic() - lost_since
+            self.faults["interruptions"].append({"mode": mode, "episode": episode, "reason": str(lost),
+                                                 "lost_s": round(waited, 3)})
+            self.log(f"[{mode}] simulator back after {waited:.1f} s: episode {episode + 1} ran again from its start")
+        return record
+
+    def _pause(self, seconds: float) -> bool:
+        """Sleeps, waking for a stop request; False if the run is to stop."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if self.should_stop():
+                return False
+            time.sleep(min(0.1, max(0.0, end - time.monotonic())))
+        return not self.should_stop()
+
+    def _generators(self) -> dict[str, Any]:
+        """The random generators an episode draws from outside training (acting, random actions)."""
+        states = {"random": generator_state(self._random_actions)}
+        if self.learner is not None:
+            states["act"] = generator_state(self.learner.act_rng)
+        return states
+
+    def _set_generators(self, states: dict[str, Any]) -> None:
+        set_generator_state(self._random_actions, states["random"])
+        if self.learner is not None and "act" in states:
+            set_generator_state(self.learner.act_rng, states["act"])
+
+    def _rewind(self, mode: str, generators: dict[str, Any]) -> None:
+        """Back to the state the broken episode began with: a training episode to the last
+        checkpoint (written after every episode), any other to its generators."""
+        if mode == TRAIN:
+            self.learner.settle()  # no update may still write the weights being replaced
+            faults = self.faults  # what happened since the checkpoint happened all the same
+            self._load_training_state()
+            self.faults = faults
+        else:
+            self._set_generators(generators)
 
     def _epsilon(self, episode: int) -> float:
         if self.run.mode == TRAIN:
@@ -409,7 +547,7 @@ class Runner:
         frames = FrameStack(self.learner.cfg.frame_stack if self.learner else 1)
         obs = frames.reset(obs)
         started, losses = time.perf_counter(), []
-        episode_return, steps, success, timed_out = 0.0, 0, False, False
+        episode_return, steps, success = 0.0, 0, False
         distance = float(info.get("distance", math.nan))
         pose = info.get("pose")
         action, q_values = self._act(obs, epsilon)
@@ -427,11 +565,6 @@ class Runner:
                 losses.append(loss)
             next_obs, reward, terminated, truncated, info = self.env.step_wait()
             next_obs = frames.push(next_obs)
-            if info.get("timeout"):
-                timed_out = True
-                if training:
-                    self.learner.discard_pending()  # the transition spanning the gap is not stored
-                break
             steps += 1
             episode_return += reward
             distance = float(info.get("distance", math.nan))
@@ -456,7 +589,7 @@ class Runner:
         return EpisodeRecord(mode, episode // self.run.episodes_per_part if part is None else part, episode,
                              steps, success, float(episode_return), epsilon,
                              float(np.mean(losses)) if losses else math.nan, arena_seed, episode,
-                             steps / wall if wall > 0 else 0.0, wall, distance, timed_out, options["shift"])
+                             steps / wall if wall > 0 else 0.0, wall, distance, options["shift"])
 
     # --- validation (model selection) -----------------------------------------------------
     def _validate_if_due(self) -> bool:
@@ -490,8 +623,10 @@ class Runner:
             if self.should_stop():
                 return None
             # The evaluation limit, unless the run sets its own (then it holds for validation too).
-            record = self._run_episode(index, VALIDATE, 0.0, self.run.validation_seed,
-                                       self.run.max_steps or EVAL_STEP_LIMIT, part=part - 1)
+            record = self._whole_episode(index, VALIDATE, 0.0, self.run.validation_seed,
+                                         self.run.max_steps or EVAL_STEP_LIMIT, part=part - 1)
+            if record is None:
+                return None
             records.append(record)
             self.hooks.on_episode_end(record)
             self.log(format_episode(record, count, (time.perf_counter() - started) / (index + 1) * (count - index - 1)))
@@ -507,14 +642,18 @@ class Runner:
     # --- persistence ----------------------------------------------------------------------
     def _persist(self, replay_changed: bool = True) -> None:
         if self.run.mode == TRAIN:
-            self.files.save(self.learner, self.records, self.next_episode, self.selection, replay_changed)
+            self.files.save(self.learner, self.records, self.next_episode, self.selection, self.faults,
+                            replay_changed)
+        elif self.run.launch_id:
+            self.files.save_progress({"launch_id": self.run.launch_id, "records": [asdict(r) for r in self.records],
+                                      "faults": self.faults, "generators": self._generators()})
         self.files.write_log(self.records)
 
     def write_summary(self, wall_time: float) -> dict[str, Any]:
         """The run's tables as JSON next to its CSV log (what README tables are made from)."""
         summary = {"mode": self.run.mode, "preset": self.learner.cfg.preset if self.learner else "random",
                    "arena_seed": self.run.arena_seed, "step_limit": self.run.step_limit, "shift": self.run.shift,
-                   "wall_time_s": wall_time, "table2": summarize(self.records)}
+                   "wall_time_s": wall_time, "table2": summarize(self.records), "faults": self.faults}
         if self.run.mode == TRAIN:
             summary["table1"] = table1(self.records, self.run.episodes_per_part)
             if self.validations:

@@ -208,7 +208,11 @@ class SimNode(Node):
         change the other's run; rclpy tells no publisher apart per message, so then none steps it."""
         if self.node_config.mode != LOCKSTEP:
             return True  # realtime: the latest command from anyone, as a real robot takes it
-        publishers = sum(self.count_publishers(s.topic_name) for s in self.command_subscriptions)
+        # One node may publish on both command topics; two nodes, or two publishers on one topic
+        # (two agents of one name), are two commanders.
+        per_topic = [self.get_publishers_info_by_topic(s.topic_name) for s in self.command_subscriptions]
+        nodes = {(info.node_namespace, info.node_name) for infos in per_topic for info in infos}
+        publishers = max([len(nodes)] + [len(infos) for infos in per_topic])
         if publishers <= 1:
             return True
         self.counters["foreign_commands"] += 1

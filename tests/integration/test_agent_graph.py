@@ -42,11 +42,11 @@ from std_srvs.srv import Trigger
 from sar_agent.agent_node import LEARNER_OVERRIDES
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import DQNLearner
-from sar_agent.envs import DirectEnv
+from sar_agent.envs import DirectEnv, SimulatorLost
 from sar_agent.presets import learner_config
 from sar_agent.profiles import PROFILE_KEYS
 from sar_agent.replay import ReplayJournal
-from sar_agent.ros_env import RosEnv, RosEnvConfig, publish
+from sar_agent.ros_env import GraphConflict, RosEnv, RosEnvConfig, publish
 from sar_agent.trainer import EVAL_SEED_OFFSET, config_from_state
 from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import array_to_image, seconds_to_time, yaw_to_quaternion
@@ -157,9 +157,8 @@ ACTIONS = [0, 1, 3, 0, 2, 4, 0, 0, 1, 3, 0, 2]
 
 def test_ros_env_passes_check_env_and_matches_direct_env(tmp_path: Path) -> None:
     with sim_node(tmp_path / "sim.log"), ros_graph() as (context, executor):
-        env = RosEnv(add_node(context, executor, "env_probe"))
-        exact = RosEnv(add_node(context, executor, "wheel_probe"),
-                       RosEnvConfig(command_topic=names.TOPIC_WHEEL_VELOCITIES))
+        twist_node = add_node(context, executor, "env_probe")
+        env = RosEnv(twist_node)
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             check_env(env, skip_render_check=True)
@@ -176,6 +175,19 @@ def test_ros_env_passes_check_env_and_matches_direct_env(tmp_path: Path) -> None
                 assert ros_info["victim"] == pytest.approx(info["victim"], abs=1e-12)
                 assert ros_info["distance"] == pytest.approx(info["distance"], abs=1e-12)
                 assert env.stamp_ns > 0
+            # Through cmd_vel the wheel speeds make a float round trip (wheels -> twist -> wheels, a few
+            # ulp off, and "clipped" at full speed), so poses differ from the first arc on: ~1e-13 at
+            # first, growing ~100x per step once the robot touches something.
+            env.reset(options={"arena_seed": 5, "arena_index": 3})
+            direct.reset(options={"arena_seed": 5, "arena_index": 3})
+            for action in ACTIONS[:3]:
+                ros_step, direct_step = env.step(action), direct.step(action)
+                assert ros_step[4]["pose"] == pytest.approx(direct_step[4]["pose"], abs=1e-9)
+            # One commander at a time (in lockstep the simulator steps for nobody while two publish).
+            executor.remove_node(twist_node)
+            twist_node.destroy_node()
+            exact = RosEnv(add_node(context, executor, "wheel_probe"),
+                           RosEnvConfig(command_topic=names.TOPIC_WHEEL_VELOCITIES))
             # Wheel speeds sent as they are: every step is the same bytes as in-process, nominal,
             # randomized (the arena's appearance and its per-frame and per-command draws) and shifted;
             # then nominal again (the env tells the simulator when its randomization and shift end).
@@ -188,34 +200,35 @@ def test_ros_env_passes_check_env_and_matches_direct_env(tmp_path: Path) -> None
                     ros_step, direct_step = exact.step(action), direct.step(action)
                     assert ros_step[0].tobytes() == direct_step[0].tobytes(), (seed, index, step)
                     assert ros_step[1:4] == direct_step[1:4], (seed, index, step)
-            # Through cmd_vel the wheel speeds make a float round trip (wheels -> twist -> wheels, a few
-            # ulp off, and "clipped" at full speed), so poses differ from the first arc on: ~1e-13 at
-            # first, growing ~100x per step once the robot touches something.
-            env.reset(options={"arena_seed": 5, "arena_index": 3})
-            direct.reset(options={"arena_seed": 5, "arena_index": 3})
-            for action in ACTIONS[:3]:
-                ros_step, direct_step = env.step(action), direct.step(action)
-                assert ros_step[4]["pose"] == pytest.approx(direct_step[4]["pose"], abs=1e-9)
         finally:
             direct.close()
 
 
 # --- (2) training and evaluation through the graph ----------------------------------------------
-def test_train_then_eval_through_the_launcher(tmp_path: Path) -> None:
+def test_paper_protocol_script_trains_validates_evaluates_and_runs_random(tmp_path: Path) -> None:
+    """launch_scripts/paper_protocol.sh end to end (sar_launch.py train, eval of the last and of the
+    best weights, random), on sizes a test can afford; the learner's parameters reach the node."""
     out = tmp_path / "run"
-    text = launch("train", out, "episodes:=3", "max_steps:=30", "learning_starts:=20", "episodes_per_part:=2",
-                  "gamma:=0.5", "learning_rate:=0.0002", "train_frequency:=3", "validation_episodes:=1",
-                  log=tmp_path / "train.log")
-    assert (out / "checkpoint.pt").is_file()
-    rows = csv_rows(out / "episodes.csv")
-    assert len(rows) == 3
+    args = ["bash", str(REPO / "launch_scripts" / "paper_protocol.sh"), "paper", str(out)]
+    for param in ("episodes:=3", "max_steps:=30", "learning_starts:=20", "episodes_per_part:=2", "gamma:=0.5",
+                  "learning_rate:=0.0002", "train_frequency:=3", "validation_episodes:=1"):
+        args += ["-p", param]
+    log = tmp_path / "protocol.log"
+    with log.open("w") as handle:
+        sizes = child_env(SAR_EVAL_SIZES="2", SAR_RANDOM_EPISODES="1", SAR_EVAL_MAX_STEPS="20")
+        done = subprocess.run(args, env=sizes, stdout=handle, stderr=subprocess.STDOUT, timeout=300, cwd=tmp_path)
+    text = log.read_text(errors="replace")
+    assert done.returncode == 0, text[-4000:]
+    assert (out / "train_wall_time.txt").read_text().startswith("training wall time: ")
+
+    rows = csv_rows(out / "episodes.csv")  # -p after the script's episodes:=400 wins
     assert [int(r["arena_index"]) for r in rows] == [0, 1, 2]
     assert [r["part"] for r in rows] == ["0", "0", "1"]
     assert [float(r["epsilon"]) for r in rows][0::2] == [1.0, 1.0]  # epsilon restarts with every part
-    assert all(1 <= int(r["steps"]) <= 30 and r["timed_out"] == "False" for r in rows)
-    assert [m.group(2) for m in EPISODE_LINE.finditer(text)] == ["1", "2", "3"]
+    assert all(1 <= int(r["steps"]) <= 30 for r in rows)
+    assert [m.group(2) for m in EPISODE_LINE.finditer(text) if m.group(1) == "train"] == ["1", "2", "3"]
     payload = load_checkpoint(out / "checkpoint.pt")
-    assert payload["next_episode"] == 3
+    assert payload["next_episode"] == 3  # and evaluation did not train
     assert payload["learner"]["counters"]["gradient_steps"] > 0  # learning_starts reached the node
     assert payload["learner"]["config"]["gamma"] == 0.5  # and so did gamma
     assert payload["learner"]["config"]["train_frequency"] == 3  # and train_frequency
@@ -224,32 +237,12 @@ def test_train_then_eval_through_the_launcher(tmp_path: Path) -> None:
     assert [v["part"] for v in payload["validations"]] == [1]
     assert len(csv_rows(out / "validation.csv")) == 1 and (out / "best.pt").is_file()
 
-    launch("eval", out, "eval_episodes:=2", "max_steps:=30", log=tmp_path / "eval.log")
-    rows = csv_rows(out / "eval_2.csv")
-    assert len(rows) == 2
-    assert {r["mode"] for r in rows} == {"eval"} and {r["epsilon"] for r in rows} == {"0.0"}
-    assert {int(r["arena_seed"]) for r in rows} == {EVAL_SEED_OFFSET}
-    summary = json.loads((out / "eval_2_summary.json").read_text())
-    assert summary["mode"] == "eval" and summary["step_limit"] == 30 and summary["table2"]["episodes"] == 2
-    assert load_checkpoint(out / "checkpoint.pt")["next_episode"] == 3  # evaluation does not train
-
-
-def test_paper_protocol_script_chains_train_evaluations_and_random(tmp_path: Path) -> None:
-    """launch_scripts/paper_protocol.sh end to end, on sizes a test can afford (the same chain)."""
-    out = tmp_path / "run"
-    args = ["bash", str(REPO / "launch_scripts" / "paper_protocol.sh"), "paper", str(out),
-            "-p", "episodes:=2", "-p", "max_steps:=20", "-p", "learning_starts:=10"]
-    log = tmp_path / "protocol.log"
-    with log.open("w") as handle:
-        done = subprocess.run(args, env=child_env(SAR_EVAL_SIZES="1 2", SAR_RANDOM_EPISODES="1"), stdout=handle,
-                              stderr=subprocess.STDOUT, timeout=240, cwd=tmp_path)
-    assert done.returncode == 0, tail(log)
-    assert len(csv_rows(out / "episodes.csv")) == 2  # -p after the script's episodes:=400 wins
-    assert (out / "train_wall_time.txt").read_text().startswith("training wall time: ")
-    for stem, mode, episodes, step_limit in (("eval_1", "eval", 1, 400), ("eval_2", "eval", 2, 400),
-                                             ("random_1", "random", 1, 400)):
+    for stem, mode in (("eval_2", "eval"), ("eval_2_best", "eval"), ("random_1", "random")):
         summary = json.loads((out / f"{stem}_summary.json").read_text())
-        assert (summary["mode"], summary["table2"]["episodes"], summary["step_limit"]) == (mode, episodes, step_limit)
+        episodes = csv_rows(out / f"{stem}.csv")
+        assert (summary["mode"], summary["table2"]["episodes"], summary["step_limit"]) == (mode, len(episodes), 20)
+        assert {int(r["arena_seed"]) for r in episodes} == {EVAL_SEED_OFFSET}  # held-out arenas
+    assert {r["epsilon"] for r in csv_rows(out / "eval_2.csv")} == {"0.0"}  # greedy
     assert not list(out.glob("eval_40*")) and not list(out.glob("eval_100*"))
 
 
@@ -342,7 +335,7 @@ def wait_until(predicate, timeout: float = 10.0) -> bool:  # noqa: ANN001
     return predicate()
 
 
-def test_malformed_input_is_counted_and_the_step_times_out_cleanly() -> None:
+def test_malformed_input_is_counted_and_a_silent_world_is_reported_lost() -> None:
     # A namespace of its own: nothing here can reach (or be reached by) another graph of this session.
     with ros_graph() as (context, executor):
         fake = FakeSimulator(add_node(context, executor, names.SIM_NODE_NAME, "/malformed"))
@@ -354,22 +347,25 @@ def test_malformed_input_is_counted_and_the_step_times_out_cleanly() -> None:
         assert fake.node.get_parameter("seed").value == 3  # RosEnv chose the arena through parameters
         assert fake.node.get_parameter("arena_index").value == 4
 
-        obs, reward, terminated, truncated, info = env.step(0)
-        assert truncated and not terminated and reward == 0.0
-        assert info["timeout"] is True
-        assert obs.shape == (39, 52, 3) and obs.dtype == np.uint8
+        last_distance = info["distance"]
+        # Nothing valid comes back: the world is lost to the agent (its runner reconnects and runs
+        # the episode again), not a step that "ended".
+        with pytest.raises(SimulatorLost, match="no observation within 0.5 s of a command"):
+            env.step(0)
         expected = {"rejected_image_raw": 3, "rejected_odom": 1, "rejected_victim_pose": 1,
                     "observation_timeouts": 1}
         assert wait_until(lambda: all(env.counters[k] >= v for k, v in expected.items()), 5.0), env.counters
         assert {k: env.counters[k] for k in expected} == expected
 
-        # The env is not wedged: the next good observation is a normal step.
+        # The env is not wedged: once reconnected, the next good observation is a normal episode.
         fake.mode = "good"
+        env.reconnect()
+        obs, info = env.reset(options={"arena_seed": 3, "arena_index": 4, "max_steps": 50})
         last_distance = info["distance"]
         obs, reward, terminated, truncated, info = env.step(0)
-        assert "timeout" not in info and not truncated and not terminated
+        assert obs.shape == (39, 52, 3) and obs.dtype == np.uint8 and not truncated and not terminated
         assert reward == pytest.approx(100.0 * (last_distance - info["distance"]))
-        assert env.counters["observation_timeouts"] == 1
+        assert env.counters["observation_timeouts"] == 1 and env.counters["reconnects"] == 1
 
 
 def test_a_service_request_without_an_answer_is_sent_again() -> None:
@@ -383,7 +379,7 @@ def test_a_service_request_without_an_answer_is_sent_again() -> None:
         obs, info = env.reset(options={"arena_seed": 1, "arena_index": 2})
         assert obs.shape == (39, 52, 3) and env.counters["service_retries"] == 1
         assert wait_until(lambda: fake.resets == 2)  # both requests reached the simulator
-        assert env.step(0)[4].get("timeout") is None  # and the env goes on from the newest observation
+        assert env.step(0)[0].shape == (39, 52, 3)  # and the env goes on from the newest observation
 
 
 def test_reset_fails_clearly_when_nothing_takes_commands() -> None:
@@ -393,7 +389,7 @@ def test_reset_fails_clearly_when_nothing_takes_commands() -> None:
         env = RosEnv(add_node(context, executor, "agent_probe", "/deaf"),
                      RosEnvConfig(observation_timeout=0.5, service_timeout=1.0))
         assert wait_until(fake.connected), "RosEnv never subscribed to the fake simulator"
-        with pytest.raises(TimeoutError, match="nothing subscribes to /deaf/cmd_vel after 1.0 s"):
+        with pytest.raises(SimulatorLost, match="nothing subscribes to /deaf/cmd_vel after 1.0 s"):
             env.reset(options={"arena_seed": 0, "arena_index": 0})
 
 
@@ -514,7 +510,6 @@ def test_launcher_forwards_sigint_and_leaves_a_loadable_checkpoint(tmp_path: Pat
     payload = load_checkpoint(out / "checkpoint.pt")
     rows = csv_rows(out / "episodes.csv")
     assert payload["next_episode"] == len(payload["records"]) == len(rows) >= 1
-    assert not any(r["timed_out"] == "True" for r in rows)  # the interrupted episode is not recorded
     state = payload["learner"]
     learner = DQNLearner(config_from_state(state, None))
     learner.load_state_dict(state, journal=ReplayJournal(out / "replay"))
@@ -571,7 +566,8 @@ def test_an_invalid_learner_parameter_fails_the_node_with_the_reason(tmp_path: P
     done = subprocess.run([str(BIN / "agent_node"), "--ros-args", "-p", "gamma:=-0.5", "-p", "record:=off",
                            "-p", f"output_dir:={tmp_path / 'run'}"],
                           env=child_env(), capture_output=True, text=True, timeout=90, cwd=tmp_path)
-    assert done.returncode == 1, (done.returncode, done.stderr[-4000:])
+    # Exit 2: the user must act (a supervisor starting it again would fail the same way).
+    assert done.returncode == 2, (done.returncode, done.stderr[-4000:])
     assert "gamma must be in [0, 1], got -0.5" in done.stderr, done.stderr[-4000:]
 
 
@@ -683,9 +679,10 @@ def test_a_rogue_command_publisher_never_steps_a_lockstep_world(tmp_path: Path) 
     """Another node publishing cmd_vel at 50 Hz on the domain: the simulator steps for nobody while
     two publish, and the agent stops with the remedy (its checkpoint would stand; the run resumes)."""
     with sim_node(tmp_path / "sim.log", "-r", "__ns:=/rogue"), ros_graph() as (context, executor):
-        env = RosEnv(add_node(context, executor, "agent_probe", "/rogue"))
+        env = RosEnv(add_node(context, executor, "agent_probe", "/rogue"), RosEnvConfig(stale_endpoint_grace=2.0))
         env.reset(options={"arena_seed": 0, "arena_index": 0})
-        steps = sum(1 for _ in range(5) if env.step(0)[4].get("timeout") is None)
+        for _ in range(5):
+            env.step(0)
         rogue = add_node(context, executor, "rogue", "/rogue").create_publisher(Twist, "cmd_vel", qos.COMMAND_QOS)
         stop_rogue = threading.Event()
 
@@ -696,22 +693,22 @@ def test_a_rogue_command_publisher_never_steps_a_lockstep_world(tmp_path: Path) 
         threading.Thread(target=flood, daemon=True).start()
         try:
             assert wait_until(lambda: env.node.count_publishers("/rogue/cmd_vel") == 2)
-            with pytest.raises(RuntimeError, match="2 publishers on /rogue/cmd_vel: another node sends commands"):
+            with pytest.raises(GraphConflict, match="2 publishers on /rogue/cmd_vel: another node sends commands"):
                 env.step(0)
             time.sleep(1.0)
             counters = sim_counters(add_node(context, executor, "status_probe", "/rogue"),
                                     "/rogue", lambda c: c.get("foreign_commands", 0) > 20)
         finally:
             stop_rogue.set()
-        assert counters["steps"] == steps == 5  # one world step per agent command, none for the rogue's
+        assert counters["steps"] == 5  # one world step per agent command, none for the rogue's
 
 
 def test_a_second_simulator_on_the_domain_stops_the_agent_with_the_remedy(tmp_path: Path) -> None:
     with sim_node(tmp_path / "a.log", "-r", "__ns:=/twice"), sim_node(tmp_path / "b.log", "-r", "__ns:=/twice"), \
             ros_graph() as (context, executor):
         probe = add_node(context, executor, "agent_probe", "/twice")
-        env = RosEnv(probe)
+        env = RosEnv(probe, RosEnvConfig(stale_endpoint_grace=2.0))
         assert wait_until(lambda: probe.count_publishers("/twice/image_raw") == 2, 20.0)
-        with pytest.raises(RuntimeError, match="2 publishers on /twice/image_raw: another simulator or robot runs on "
+        with pytest.raises(GraphConflict, match="2 publishers on /twice/image_raw: another simulator or robot runs on "
                                                "this ROS domain .*export ROS_DOMAIN_ID"):
             env.reset(options={"arena_seed": 0, "arena_index": 0})

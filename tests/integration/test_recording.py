@@ -1,16 +1,13 @@
 """Recording through the real graph: sim_node + agent_node processes write a rosbag2 bag that an
-independent reader decodes in full, whose bag_report numbers equal the run's own training log,
-and whose finished episodes survive a SIGKILL of the agent."""
+independent reader decodes in full, and whose bag_report numbers equal the run's own training log
+(tests/integration/test_fault_injection.py: what a bag holds after the agent was SIGKILLed)."""
 
 from __future__ import annotations
 
 import csv
 import json
-import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -23,8 +20,9 @@ RECORDED = {"/image_raw", "/odom", "/victim_pose", "/cmd_vel", "/arena_markers",
 
 
 def launch(mode: str, out: Path, bag: Path, *params: str) -> subprocess.Popen:
+    # No respawn: what a crash leaves is the subject here (tests/integration/test_fault_injection.py respawns).
     args = [sys.executable, str(ROOT / "launch_scripts" / "sar_launch.py"), mode, "--output-dir", str(out),
-            "-p", f"bag_dir:={bag}"]
+            "--max-restarts", "0", "-p", f"bag_dir:={bag}"]
     for param in params:
         args += ["-p", param]
     return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
@@ -80,40 +78,6 @@ def test_bag_report_numbers_equal_the_training_log(recorded_run: tuple[Path, Pat
     assert [bool(e["success"]) for e in episodes] == [row["success"] == "True" for row in log]
     for figure in ("finishing_steps.png", "epsilon.png", "trajectories.png", "camera_strip.png"):
         assert (tmp_path / figure).stat().st_size > 1000
-
-
-def test_sigkill_of_the_agent_keeps_finished_episodes(tmp_path: Path) -> None:
-    from sar_agent.bag.reader import read_all
-
-    out, bag = tmp_path / "run", tmp_path / "bag"
-    process = launch("train", out, bag, "episodes:=50", "max_steps:=60", "learning_starts:=20", "record:=all")
-    try:
-        deadline = time.monotonic() + 180
-        while time.monotonic() < deadline:
-            metadata = bag / "metadata.yaml"
-            if metadata.exists() and len(yaml.safe_load(metadata.read_text())
-                                         ["rosbag2_bagfile_information"]["relative_file_paths"]) >= 2:
-                break
-            time.sleep(0.2)
-        else:
-            pytest.fail("the agent did not finish two episodes in time")
-        time.sleep(0.3)  # into the third episode
-        agent = subprocess.run(["pgrep", "-f", f"agent_node.*{out}"], capture_output=True, text=True)
-        for pid in agent.stdout.split():
-            os.kill(int(pid), signal.SIGKILL)
-        process.wait(timeout=30)
-    finally:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            process.wait(timeout=30)
-    files = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["files"]
-    assert len(files) >= 2
-    messages, report = read_all(bag)
-    finished = [m for m in messages if m.file in {f["path"] for f in files}]
-    listed = sum(f["message_count"] for f in files)
-    assert len(finished) == listed  # every finished episode reads back in full
-    episodes = [m for m in messages if m.topic == "/agent/episode"]
-    assert len(episodes) >= 2
 
 
 def test_record_off_on_the_command_line_records_nothing(tmp_path: Path) -> None:

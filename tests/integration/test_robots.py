@@ -111,7 +111,7 @@ def test_the_agent_drives_an_epuck2_over_its_driver_topics(tmp_path: Path) -> No
     step_times = [c.clock_ns for c in robot.received[1:]]
     assert all(0.4e9 < b - a < 0.9e9 for a, b in zip(step_times, step_times[1:])), step_times
     rows = episode_rows(out)
-    assert len(rows) == 1 and int(rows[0]["steps"]) <= STEPS and rows[0]["timed_out"] == "False"
+    assert len(rows) == 1 and int(rows[0]["steps"]) <= STEPS
     assert "rejected" not in log and "dropped" not in log
     # camera_info says 640x480 with fx 940.8: 2 atan(320 / 940.8) = 0.656 rad, narrower than the trained 0.84.
     assert "camera horizontal field of view is 0.656 rad" in log and "0.840 rad" in log

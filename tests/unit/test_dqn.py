@@ -148,7 +148,7 @@ def test_epsilon_schedule_over_eight_parts() -> None:
 
 
 # ------------------------------------------------------------ n-step returns
-def test_n_step_returns_with_termination_truncation_and_discard() -> None:
+def test_n_step_returns_with_termination_and_truncation() -> None:
     learner = DQNLearner(small_config("paper", n_step=3, gamma=0.5, buffer_size=64))
     # Image value = step id so stored transitions are identifiable.
     # Episode A: rewards 1..5, terminated on the 5th step.
@@ -157,10 +157,6 @@ def test_n_step_returns_with_termination_truncation_and_discard() -> None:
     # Episode B: rewards 1, 1, truncated on the 2nd step (shorter than n).
     for t, reward in enumerate([1.0, 1.0]):
         learner.observe(image(10 + t), 1, reward, image(11 + t), terminated=False, truncated=(t == 1))
-    # Episode C: four steps of reward 2, then the observation times out.
-    for t in range(4):
-        learner.observe(image(20 + t), 2, 2.0, image(21 + t), terminated=False, truncated=False)
-    learner.discard_pending()
     assert stored_transitions(learner) == [
         (0, 0, 1 + 0.5 * 2 + 0.25 * 3, 3, 0.125),  # full 3-step window
         (1, 0, 2 + 0.5 * 3 + 0.25 * 4, 4, 0.125),
@@ -169,12 +165,8 @@ def test_n_step_returns_with_termination_truncation_and_discard() -> None:
         (4, 0, 5.0, 5, 0.0),
         (10, 1, 1 + 0.5 * 1, 12, 0.25),  # truncation: bootstrap gamma^k from last next_obs
         (11, 1, 1.0, 12, 0.5),
-        (20, 2, 2 + 1 + 0.5, 23, 0.125),
-        (21, 2, 2 + 1 + 0.5, 24, 0.125),
-        (22, 2, 2 + 1.0, 24, 0.25),  # discard: bootstrap from the last observed next_obs
-        (23, 2, 2.0, 24, 0.5),
     ]
-    assert (learner.env_steps, learner.episodes_done, learner.episodes_discarded) == (11, 2, 1)
+    assert (learner.env_steps, learner.episodes_done) == (7, 2)
     assert not learner.pending
 
 
@@ -342,7 +334,7 @@ def test_act_rejects_wrong_observation() -> None:
 # -------------------------------------------------- determinism and resume
 def episode_plan(episode: int) -> tuple[int, str]:
     """Length and ending of scripted episode ``episode``: all three endings occur."""
-    return 5 + (episode * 7) % 9, ("terminated", "truncated", "discarded")[episode % 3]
+    return 5 + (episode * 7) % 9, ("terminated", "truncated")[episode % 2]
 
 
 def run_scripted_episodes(
@@ -361,9 +353,6 @@ def run_scripted_episodes(
             obs = random_image((episode, step))
             action, q_values = learner.act(obs, epsilon)
             last = step == length - 1
-            if last and ending == "discarded":
-                learner.discard_pending()
-                break
             reward = 1.0 if action == step % 5 else -0.1
             learner.observe(
                 obs, action, reward, random_image((episode, step + 1)),

@@ -30,7 +30,7 @@ SCRIPT = REPO / "tests" / "train_direct_script.py"
 EPISODES = 8
 KILL_AFTER_EPISODES = 3
 COMPARED = ("mode", "part", "episode", "steps", "success", "episode_return", "loss", "epsilon", "arena_seed",
-            "arena_index", "final_distance", "timed_out")
+            "arena_index", "final_distance")
 
 
 def script_env() -> dict[str, str]:

@@ -1,4 +1,4 @@
-"""The protocol loop on DirectEnv with tiny configs: logs, schedule, eval/random modes, timeouts (no ROS)."""
+"""The protocol loop on DirectEnv with tiny configs: logs, schedule, eval/random modes, tables (no ROS)."""
 
 from __future__ import annotations
 
@@ -26,7 +26,6 @@ from sar_agent.trainer import (
     RunConfig,
     Runner,
     StepRecord,
-    format_episode,
 )
 
 from configs import config_named
@@ -35,7 +34,7 @@ from scripts import load_script
 
 EPISODES, PER_PART, MAX_STEPS = 6, 4, 25
 COMPARED = ("mode", "part", "episode", "steps", "success", "episode_return", "epsilon", "loss", "arena_seed",
-            "arena_index", "final_distance", "timed_out")
+            "arena_index", "final_distance")
 
 
 def tiny_dqn(preset: str = "paper", **overrides: Any):
@@ -325,15 +324,12 @@ def test_random_mode_needs_no_checkpoint(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "random_2_summary.json").read_text())["preset"] == "random"
 
 
-# --- observation timeouts ----------------------------------------------------------------------
-class TimeoutEnv:
-    """A stand-in for RosEnv: distinct images per step; step ``timeout_at[episode]`` never arrives."""
+# --- a stand-in env -----------------------------------------------------------------------------
+class ScriptedEnv:
+    """A stand-in for RosEnv: distinct images per step, a fixed reward, episodes of max_steps."""
 
-    BROKEN = np.full((39, 52, 3), 255, np.uint8)
-
-    def __init__(self, timeout_at: dict[int, int]) -> None:
+    def __init__(self) -> None:
         self.action_space = gym.spaces.Discrete(5)
-        self.timeout_at = timeout_at
         self.episode, self.steps, self.max_steps = -1, 0, 0
 
     def _image(self) -> np.ndarray:
@@ -349,52 +345,12 @@ class TimeoutEnv:
         self.pending = action
 
     def step_wait(self):
-        if self.timeout_at.get(self.episode) == self.steps:
-            return self.BROKEN.copy(), 0.0, False, True, {"timeout": True}
         self.steps += 1
         return self._image(), 0.5, False, self.steps >= self.max_steps, {"distance": 1.0 - 0.005 * self.steps}
 
 
-class ReplayLengths(NoHooks):
-    def __init__(self) -> None:
-        self.runner: Runner | None = None
-        self.after_step: list[int] = []
-        self.at_end: list[int] = []
-
-    def on_step(self, record: StepRecord) -> None:
-        self.after_step.append(len(self.runner.learner.replay))
-
-    def on_episode_end(self, record: EpisodeRecord) -> None:
-        self.at_end.append(len(self.runner.learner.replay))
-
-
-@pytest.mark.parametrize("preset", ["paper", "strong_single", "strong"])
-def test_observation_timeout_truncates_and_is_not_stored(preset: str, tmp_path: Path) -> None:
-    env, hooks = TimeoutEnv({0: 7, 2: 0}), ReplayLengths()
-    run = RunConfig(episodes=3, episodes_per_part=PER_PART, max_steps=12, output_dir=tmp_path)
-    runner = Runner(env, run, tiny_dqn(preset, learning_starts=5), hooks=hooks, log=lambda _line: None)
-    hooks.runner = runner
-    records = runner.execute()
-    assert [r.timed_out for r in records] == [True, False, True]
-    assert [r.steps for r in records] == [7, 12, 0]
-    assert not records[0].success and records[0].episode_return == pytest.approx(7 * 0.5)
-    # Every transition that was observed is stored once; the one spanning the gap never is.
-    assert hooks.at_end == [7, 19, 19]
-    if preset == "paper":  # 1-step returns: nothing pending, the timed-out step adds nothing
-        assert hooks.after_step[6] == hooks.at_end[0]
-    replay = runner.learner.replay
-    stored = np.concatenate([replay.observations[:len(replay)], replay.next_observations[:len(replay)]])
-    frames = stored.reshape(*stored.shape[:3], -1, 3)  # stacked frames along channels, 3 each
-    assert not (frames == TimeoutEnv.BROKEN[:, :, None, :]).all(axis=(1, 2, 4)).any()
-    assert runner.learner.episodes_discarded == 2
-    assert runner.learner.env_steps == 19
-    with (tmp_path / "episodes.csv").open() as handle:
-        assert [row["timed_out"] for row in csv.DictReader(handle)] == ["True", "False", "True"]
-    assert "(observation timeout)" in format_episode(records[0], 3, 0.0)
-
-
 # --- stalls -------------------------------------------------------------------------------------
-class StuckEveryOtherStepEnv(TimeoutEnv):
+class StuckEveryOtherStepEnv(ScriptedEnv):
     """Moves 5 cm on odd steps and stays put on even ones; the pose is in info, as from both envs."""
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -408,7 +364,7 @@ class StuckEveryOtherStepEnv(TimeoutEnv):
 
 
 def test_runner_charges_the_stall_penalty_on_steps_the_pose_did_not_change(tmp_path: Path) -> None:
-    env = StuckEveryOtherStepEnv({})
+    env = StuckEveryOtherStepEnv()
     run = RunConfig(episodes=1, episodes_per_part=PER_PART, max_steps=6, output_dir=tmp_path)
     runner = Runner(env, run, tiny_dqn("paper", stall_penalty=2.0, learning_starts=100), log=lambda _line: None)
     records = runner.execute()

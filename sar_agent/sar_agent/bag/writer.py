@@ -322,7 +322,8 @@ class BagWriter:
         """Start a bag in ``folder`` (created; must be new or empty unless ``append``).
 
         With ``append`` an existing bag is continued: its finished files and topic counts are
-        kept and new files get the next free index (a partial file a crash left is kept too).
+        kept and new files get the next free index. A file metadata.yaml does not list (the
+        episode a crash broke off, which a resumed run records again) is dropped.
         """
         if self._folder is not None:
             raise BagError(f"writer already open on {self._folder}")
@@ -334,6 +335,30 @@ class BagWriter:
         self._folder = path
         if existing:
             self._load_existing(path)
+
+    def discard_file(self) -> None:
+        """Drop the open file (an episode that will be recorded again): deleted, never listed."""
+        if self._sink is None or self._current is None:
+            return
+        path = self._require_folder() / self._current.path
+        for name, count in self._current.topics.items():
+            self._topics[name].count -= count
+        self._mcap, self._current = None, None
+        sink, self._sink = self._sink, None
+        try:
+            sink.close(fsync=False)
+        finally:
+            path.unlink(missing_ok=True)
+            self._next_index -= 1  # the name is free again
+
+    def abandon(self) -> None:
+        """After a failed write (a full disk): let go of the open file as it is, writing nothing more."""
+        sink, self._sink, self._mcap, self._current, self._folder = self._sink, None, None, None, None
+        if sink is not None:
+            try:
+                sink.close(fsync=False)
+            except OSError:
+                pass
 
     def close(self) -> None:
         """Finish the open file (if any) and write the final metadata.yaml."""
@@ -387,6 +412,13 @@ class BagWriter:
     def file_open(self) -> bool:
         return self._mcap is not None
 
+    @property
+    def current_file(self) -> Path | None:
+        """The file being written, if any."""
+        if self._folder is None or self._current is None:
+            return None
+        return self._folder / self._current.path
+
     def set_custom_data(self, key: str, value: str) -> None:
         """A metadata.yaml ``custom_data`` entry (strings only, as rosbag2 requires)."""
         self._custom[str(key)] = str(value)
@@ -401,6 +433,7 @@ class BagWriter:
         path = folder / f"{folder.name}_{self._next_index}.mcap"
         self._next_index += 1
         self._sink = _Sink(path)
+        self._current = _FileStats(path.name, label)  # before the first write: a failed one names this file
         self._mcap = McapWriter(
             self._sink,  # type: ignore[arg-type]  # duck-typed stream
             chunk_size=self.config.chunk_size,
@@ -408,7 +441,6 @@ class BagWriter:
         )
         self._mcap.start(profile=PROFILE, library="sar_agent.bag")
         self._mcap.add_metadata(SAR_RECORD, {"label": label, "file": path.name})
-        self._current = _FileStats(path.name, label)
         self._channels = {}
         for entry in self._topics.values():
             self._register(entry)
@@ -531,6 +563,10 @@ class BagWriter:
         meta_path = folder / METADATA_FILE
         if meta_path.is_file():
             self._load_metadata(meta_path)
+        listed = {f.path for f in self._files}
+        for path in folder.glob("*.mcap"):
+            if path.name not in listed:
+                path.unlink()
         indices = [file_index(p) for p in folder.glob("*.mcap")]
         self._next_index = max([i + 1 for i in indices] + [len(self._files)])
 
