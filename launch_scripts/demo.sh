@@ -4,7 +4,7 @@
 #   2. training from scratch for a few short episodes, then its greedy evaluation;
 #   3. the random agent;
 #   4. bag reports (tables, paths over the arenas, one episode as a GIF) and a summary table.
-# Everything lands in runs/demo/ and bags/demo/. About 3 minutes on 2 idle cores.
+# Everything lands in runs/demo/ and bags/demo/. About 5 minutes on 2 cores.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 cd "$here/.."

@@ -180,7 +180,10 @@ def area_resize(image: np.ndarray, height: int, width: int) -> np.ndarray:
     # narrowest integer type that holds them.
     total = np.int32 if 255 * in_height * in_width < 2**31 else np.int64
     rows = _area_sums(image, height, total)
-    sums = np.moveaxis(_area_sums(np.moveaxis(rows, 1, 0), width, total), 0, 1)
+    if width <= in_width:  # shrinking: the columns are summed in place, without a transposed copy
+        sums = _column_sums(rows, width)
+    else:
+        sums = np.moveaxis(_area_sums(np.moveaxis(rows, 1, 0), width, total), 0, 1)
     denominator = in_height * in_width
     return ((sums + denominator // 2) // denominator).astype(np.uint8)
 
@@ -227,6 +230,22 @@ def _area_sums(values: np.ndarray, n_out: int, dtype: type) -> np.ndarray:
     out -= cut[:-1]
     out += cut[1:]
     return out.reshape(n_out, *values.shape[1:])
+
+
+def _column_sums(rows: np.ndarray, n_out: int) -> np.ndarray:
+    """``_area_sums`` along axis 1 when shrinking (n_out <= columns): the same integers.
+
+    Every bin holds at least one whole column, so ``np.add.reduceat`` adds its whole columns in
+    one pass over memory in its own order; the part-columns at the bounds are handled as there.
+    """
+    n_in = rows.shape[1]
+    first, rest = np.divmod(np.arange(n_out + 1) * n_in, n_out)
+    out = np.add.reduceat(rows, first[:-1], axis=1)
+    out *= n_out
+    cut = rest[None, :, None].astype(rows.dtype) * rows[:, np.minimum(first, n_in - 1)]
+    out -= cut[:, :-1]
+    out += cut[:, 1:]
+    return out
 
 
 def fit(image: np.ndarray, height: int, width: int) -> np.ndarray:
