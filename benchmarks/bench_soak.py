@@ -5,7 +5,7 @@ the resident set size and the open file descriptors of sim_node and agent_node e
 /proc. Prints every sample, then the growth after warm-up (the replay buffer is preallocated, so
 RSS should be flat once it is touched; the target: within 50 MB, and no descriptor growth).
 
-    .venv/bin/python benchmarks/bench_soak.py [--preset strong] [--episodes 400] [--interval 10]
+    .venv/bin/python benchmarks/bench_soak.py [--preset strong] [--episodes 400] [--max-steps 1000] [--interval 10]
     .venv/bin/python benchmarks/bench_soak.py --attach PID     # a sar_launch.py already running
 
 --attach samples the nodes of a running launcher (e.g. a paper_protocol.sh training) until it ends.
@@ -72,13 +72,20 @@ def episodes_done(output_dir: Path | None) -> int:
     return -1
 
 
+def running(pid: int) -> bool:
+    """Whether ``pid`` lives (a zombie, ended but not yet reaped, does not)."""
+    with contextlib.suppress(OSError):
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    return False
+
+
 def sample(launcher: int, output_dir: Path | None, interval: float, csv_path: Path) -> list[Sample]:
     samples: list[Sample] = []
     start = time.monotonic()
     with csv_path.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(Sample.__dataclass_fields__)
-        while Path(f"/proc/{launcher}").exists():
+        while running(launcher):
             elapsed, done = time.monotonic() - start, episodes_done(output_dir)
             for name, pid in sorted(node_pids(launcher).items()):
                 with contextlib.suppress(OSError):  # the node ended between listing and reading
@@ -110,6 +117,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", default="strong")
     parser.add_argument("--episodes", type=int, default=400)
+    parser.add_argument("--max-steps", type=int, default=1000, help="the training step limit (the protocol's 1000)")
     parser.add_argument("--interval", type=float, default=10.0, help="s between samples")
     parser.add_argument("--output-dir", type=Path, default=None, help="default: a temporary folder")
     parser.add_argument("--attach", type=int, default=None, metavar="PID", help="a running sar_launch.py")
@@ -122,10 +130,12 @@ def main() -> None:
             out = Path(os.readlink(f"/proc/{args.attach}/cwd")) / out
         samples = sample(args.attach, out, args.interval, args.csv or Path(f"soak_{args.attach}.csv"))
     else:
-        out = args.output_dir or Path(tempfile.mkdtemp(prefix="sar_soak_"))
+        out = (args.output_dir or Path(tempfile.mkdtemp(prefix="sar_soak_"))).resolve()
+        out.mkdir(parents=True, exist_ok=True)
+        # Recording stays on (record:=light), as in the protocol.
         launcher = subprocess.Popen([sys.executable, str(ROOT / "launch_scripts" / "sar_launch.py"), "train",
                                      "--output-dir", str(out), "-p", f"preset:={args.preset}",
-                                     "-p", f"episodes:={args.episodes}"],  # recording on, as in the protocol
+                                     "-p", f"episodes:={args.episodes}", "-p", f"max_steps:={args.max_steps}"],
                                     stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, cwd=out)
         try:
             samples = sample(launcher.pid, out, args.interval, args.csv or out / "soak.csv")

@@ -37,3 +37,14 @@ def test_bench_camera_prints_the_adapter_cost_and_render_ratios() -> None:
     assert len(re.findall(r"^round \d: native", text, re.MULTILINE)) == 2
     assert float(re.search(rf"render 160x120\s+{FIGURE} steps/s\s+ratio {FIGURE}", text).group(2)) > 0
     assert re.search(rf"randomization 'train'\s+{FIGURE} steps/s", text)
+
+
+def test_bench_soak_samples_both_nodes_of_a_training_run(tmp_path: Path) -> None:
+    out = tmp_path / "soak"
+    text = run_benchmark("bench_soak.py", "--preset", "paper", "--episodes", "3", "--max-steps", "60",
+                         "--interval", "1", "--output-dir", str(out))
+    for node in ("sim_node", "agent_node"):
+        assert re.search(rf"ep +-?\d+  {node} +pid +\d+  RSS +{FIGURE} MB  fds +\d+", text), node
+        assert re.search(rf"^{node} +\d+ +{FIGURE} MB +{FIGURE} MB +[+-]{FIGURE} MB", text, re.MULTILINE), node
+    rows = (out / "soak.csv").read_text().splitlines()
+    assert rows[0] == "elapsed_s,episodes,node,pid,rss_mb,fds" and len(rows) > 4
