@@ -31,7 +31,9 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ("sim_node", "agent_node")
 PAGE = os.sysconf("SC_PAGE_SIZE")
-WARM_UP_FRACTION = 0.1  # of the samples: the replay buffer fills its first pages, torch its pools
+# Growth is read from the first sample at this many episodes on: until then the preallocated replay
+# buffer is still being touched page by page (50 000 transitions: about episode 250 of strong).
+WARM_UP_EPISODES = 250
 
 
 @dataclass(frozen=True)
@@ -99,14 +101,15 @@ def sample(launcher: int, output_dir: Path | None, interval: float, csv_path: Pa
     return samples
 
 
-def report(samples: list[Sample]) -> None:
-    print("\nnode        pid      warm-up RSS   last RSS   growth   min fds  max fds  (after warm-up)")
+def report(samples: list[Sample], warm_up_episodes: int) -> None:
+    print(f"\nnode        pid      warm-up RSS   last RSS   growth   min fds  max fds  (from episode "
+          f"{warm_up_episodes})")
     for name in NODES:
         for pid in sorted({s.pid for s in samples if s.node == name}):
             rows = [s for s in samples if s.pid == pid]
             if len(rows) < 3:
                 continue
-            warm = rows[int(len(rows) * WARM_UP_FRACTION):]
+            warm = [s for s in rows if s.episodes >= warm_up_episodes] or rows[len(rows) // 2:]
             fds = [s.fds for s in warm]
             print(f"{name:10s} {pid:7d}  {warm[0].rss_mb:9.1f} MB {warm[-1].rss_mb:8.1f} MB "
                   f"{warm[-1].rss_mb - warm[0].rss_mb:+7.1f} MB  {min(fds):7d}  {max(fds):7d}  "
@@ -122,6 +125,8 @@ def main() -> None:
     parser.add_argument("--output-dir", type=Path, default=None, help="default: a temporary folder")
     parser.add_argument("--attach", type=int, default=None, metavar="PID", help="a running sar_launch.py")
     parser.add_argument("--csv", type=Path, default=None)
+    parser.add_argument("--warm-up-episodes", type=int, default=WARM_UP_EPISODES,
+                        help="growth is measured from this episode on (the replay buffer full)")
     args = parser.parse_args()
     if args.attach is not None:
         argv = Path(f"/proc/{args.attach}/cmdline").read_bytes().split(b"\0")
@@ -143,7 +148,8 @@ def main() -> None:
             if launcher.poll() is None:
                 launcher.terminate()
         launcher.wait()
-    report(samples)
+    attached = args.attach is not None
+    report(samples, args.warm_up_episodes if attached else min(args.warm_up_episodes, args.episodes // 2))
 
 
 if __name__ == "__main__":
