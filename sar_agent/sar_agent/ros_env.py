@@ -603,8 +603,7 @@ class RosEnv(gym.Env):
     def step_async(self, action: int) -> None:
         if self._tracker is None:
             raise RuntimeError("reset() must be called before step()")
-        if not self.node.context.ok():  # Ctrl-C: a shutdown, before any graph query fails on the context
-            raise ExternalShutdownException()
+        self._check_running()  # Ctrl-C: a shutdown, before a graph query fails on the dead context
         if self.config.mode == LOCKSTEP:
             self._check_sole_commander()
         if not self.action_space.contains(action):
