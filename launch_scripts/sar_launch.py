@@ -3,6 +3,10 @@
 
     python launch_scripts/sar_launch.py train --output-dir runs/paper -p preset:=paper
     python launch_scripts/sar_launch.py eval  --output-dir runs/paper -p eval_episodes:=100
+    python launch_scripts/sar_launch.py train --robots 2 --output-dir runs/two -p preset:=strong
+
+With ``--robots N`` (N > 1) it starts N simulators, in namespaces /robot0 ... /robot{N-1}, without
+/clock (one clock cannot come from N worlds), and one agent that steps them all (robots parameter).
 
 Ctrl-C (SIGINT) or SIGTERM is forwarded to both nodes, which stop cleanly; the exit code is the
 agent's (0 when its episodes are done), or non-zero if either node failed for good. A node that
@@ -97,19 +101,20 @@ def stop(processes: list[subprocess.Popen]) -> None:
             process.wait()
 
 
-def supervise(agent: Supervised, sim: Supervised, interrupted: Callable[[], bool]) -> int:
+def supervise(agent: Supervised, sims: list[Supervised], interrupted: Callable[[], bool]) -> int:
     """Runs both nodes until the agent is done; a node that dies is started again (the simulator
     whatever its exit code; the agent unless it exited 0, 130 or 2: done, interrupted, or a failure
     a restart cannot cure). A restarted agent resumes from its checkpoint."""
     agent.start()
-    sim.start()
+    for sim in sims:
+        sim.start()
     code: int | None = None
     while code is None:
         time.sleep(0.2)
         if interrupted():
             code = INTERRUPTED
             break
-        for node in (sim, agent):
+        for node in (*sims, agent):
             node.restart_if_due()
         if agent.restart_at is None and not agent.running:
             returned = agent.process.returncode
@@ -117,11 +122,12 @@ def supervise(agent: Supervised, sim: Supervised, interrupted: Callable[[], bool
                 code = returned
                 if code not in (0, INTERRUPTED):
                     print(f"sar_launch: agent_node failed with code {code}", file=sys.stderr)
-        if sim.restart_at is None and not sim.running and not sim.schedule_restart(sim.process.returncode):
-            print(f"sar_launch: sim_node exited with code {sim.process.returncode}, {sim.max_restarts} restarts "
-                  "used up", file=sys.stderr)
-            code = 1
-    stop([node.process for node in (agent, sim) if node.process is not None])
+        for sim in sims:
+            if sim.restart_at is None and not sim.running and not sim.schedule_restart(sim.process.returncode):
+                print(f"sar_launch: {sim.name} exited with code {sim.process.returncode}, {sim.max_restarts} "
+                      "restarts used up", file=sys.stderr)
+                code = 1
+    stop([node.process for node in (agent, *sims) if node.process is not None])
     return code
 
 
@@ -136,7 +142,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-restarts", type=int, default=5,
                         help="how often a node that died is started again (0: never; default 5 per node)")
     parser.add_argument("--respawn-delay", type=float, default=2.0, help="s before a dead node is started again")
+    parser.add_argument("--robots", type=int, default=1,
+                        help="simulators (robots) one agent steps together; > 1: namespaces /robot0 ...")
     args = parser.parse_args(argv)
+    if args.robots < 1:
+        parser.error("--robots must be at least 1")
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     sim_parameters = parse_parameters(args.sim_param)
@@ -155,14 +165,20 @@ def main(argv: list[str] | None = None) -> int:
 
     # One id per launch: an evaluation agent restarted under it resumes instead of starting over.
     agent_parameters.setdefault("launch_id", uuid.uuid4().hex[:12])
-    sim = Supervised("sim_node", [str(BIN / "sim_node"), *ros_args(sim_parameters)], args.max_restarts,
-                     args.respawn_delay)
+    namespaces = [f"/robot{index}" for index in range(args.robots)] if args.robots > 1 else []
+    if namespaces:
+        sim_parameters.setdefault("publish_clock", "false")
+        agent_parameters.setdefault("robots", ",".join(namespaces))
+        agent_parameters["use_sim_time"] = "false"  # no /clock: each robot's time is its observation stamps
+    sims = [Supervised(f"sim_node {ns}" if ns else "sim_node",
+                       [str(BIN / "sim_node"), *ros_args(sim_parameters), *(["-r", f"__ns:={ns}"] if ns else [])],
+                       args.max_restarts, args.respawn_delay) for ns in namespaces or [""]]
     agent = Supervised("agent_node", [str(BIN / "agent_node"), *ros_args(agent_parameters)], args.max_restarts,
                        args.respawn_delay)
     signals: list[int] = []
     signal.signal(signal.SIGINT, lambda signum, _frame: signals.append(signum))
     signal.signal(signal.SIGTERM, lambda signum, _frame: signals.append(signum))
-    code = supervise(agent, sim, lambda: bool(signals))
+    code = supervise(agent, sims, lambda: bool(signals))
     if code == INTERRUPTED and signals:
         print("sar_launch: interrupted; both nodes stopped", file=sys.stderr)
     return code

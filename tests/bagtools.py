@@ -186,7 +186,7 @@ def step_record(spec: EpisodeSpec, step: int, action: int, q: Sequence[float], d
                 ns: int) -> DiagnosticArray:
     values = {"mode": spec.mode, "episode": str(spec.episode), "step": str(step),
               "action": str(action), "reward": "-0.01", "epsilon": repr(spec.epsilon),
-              "q_values": ",".join(f"{v:.4f}" for v in q), "distance": f"{dist:.4f}"}
+              "q_values": ",".join(f"{v:.4f}" for v in q), "distance": f"{dist:.4f}", "robot": ""}
     assert tuple(values) == names.STEP_KEYS
     return _record(names.STEP_STATUS_NAME, values, ns)
 
@@ -196,7 +196,7 @@ def episode_record(spec: EpisodeSpec, ns: int) -> DiagnosticArray:
               "steps": str(spec.steps), "success": "1" if spec.success else "0",
               "return": repr(spec.ret), "epsilon": repr(spec.epsilon), "loss": repr(spec.loss),
               "arena_seed": str(spec.arena_seed), "arena_index": str(spec.arena_seed % 5),
-              "steps_per_second": "123.4", "wall_time": "12.5", "shift": spec.shift}
+              "steps_per_second": "123.4", "wall_time": "12.5", "shift": spec.shift, "robot": ""}
     assert tuple(values) == names.EPISODE_KEYS
     return _record(names.EPISODE_STATUS_NAME, values, ns)
 

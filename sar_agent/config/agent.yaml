@@ -20,6 +20,8 @@ sar_agent:
     eval_epsilon: 0.0
     shift: ""
     reach_distance: 0.15
+    robots: ""  # several robots stepped by this learner: /robot0,/robot1 (sar_launch.py --robots N)
+    round_episodes: 0
     learning_starts: -1
     gamma: -1.0
     learning_rate: -1.0

@@ -47,6 +47,16 @@ EXIT_CODES = {EXIT_DONE: "its episodes are done", EXIT_FAILED: "failed; started 
               EXIT_INTERRUPTED: "interrupted (Ctrl-C, SIGTERM); started again, it resumes"}
 
 
+def robot_list(value: Any) -> list[str]:
+    """``robots`` as absolute namespaces: a list or a comma-separated string ('' / []: one robot,
+    the node's own namespace)."""
+    items = value if isinstance(value, (list, tuple)) else str(value).split(",")
+    namespaces = ["/" + str(item).strip().strip("/") for item in items if str(item).strip().strip("/")]
+    if len(set(namespaces)) != len(namespaces):
+        raise ValueError(f"robots must not repeat a namespace, got {namespaces}")
+    return namespaces
+
+
 def shift_list(value: str) -> list[str]:
     """-p shift: '' (nominal), a shift, a comma-separated list (``nominal`` for the unshifted
     evaluation), or ``all``: nominal, then every shift of the suite. One evaluation each, in order."""
@@ -85,6 +95,10 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("eval_epsilon", _RUN.eval_epsilon, "exploration in evaluation (0: greedy)", 0.0, 1.0),
     ParameterSpec("shift", "", "eval: the simulator's shift (" + " | ".join(SHIFTS) + "), a comma-separated list "
                   f"of them and '{NOMINAL}', or '{ALL_SHIFTS}' (nominal, then every shift): one evaluation each"),
+    ParameterSpec("robots", "", "namespaces of several robots stepped together by this one learner, comma-separated "
+                  "(/robot0,/robot1) or a list; '' = one robot, in the node's own namespace", any_type=True),
+    ParameterSpec("round_episodes", 0, "several robots: episodes handed out between two checkpoints (never across "
+                  "a part's end); 0 = one per robot", 0, 1_000_000),
     ParameterSpec("reach_distance", TaskConfig().reach_distance, "m, success radius, centre to centre", 0.05, 1.0),
     ParameterSpec("record", "light", "all | light (frames every frames_every-th training episode and in every "
                   "evaluation) | eval_only | off", any_type=True),  # `-p record:=off` arrives as YAML false
@@ -164,16 +178,43 @@ class AgentNode(Node):
         self._episode_pub = self.create_publisher(DiagnosticArray, names.TOPIC_AGENT_EPISODE,
                                                   qos.AGENT_STATE_QOS)
         self._status_pub = self.create_publisher(DiagnosticArray, names.TOPIC_AGENT_STATUS, qos.AGENT_STATE_QOS)
-        self.recorder = EpisodeRecorder(self.bag_folder, self.record_policy, recorded_topics(self.env_config),
-                                        self.resolve_topic_name, log_error=self.get_logger().error)
         self.runner: Runner | None = None  # the run under way, whose summary notes where recording stopped
-        self.env = RosEnv(self, self.env_config, TaskConfig(reach_distance=self.reach_distance),
-                          tap=self.recorder.record)
+        # One robot: its env on this node. Several: one node per robot in its namespace (so every
+        # relative name resolves there, as for one robot), one env and one bag each.
+        self.robot_nodes: list[Node] = [self._robot_node(ns) for ns in self.robot_namespaces] or [self]
+        self.recorders = [EpisodeRecorder(self._robot_bag_folder(ns), self.record_policy,
+                                          recorded_topics(self.env_config), node.resolve_topic_name,
+                                          log_error=self.get_logger().error)
+                          for node, ns in zip(self.robot_nodes, self.robot_namespaces or [""])]
+        self.envs = [RosEnv(node, self.env_config, TaskConfig(reach_distance=self.reach_distance),
+                            tap=recorder.record, robot_name=ns or "")
+                     for node, recorder, ns in zip(self.robot_nodes, self.recorders, self.robot_namespaces or [""])]
+        if len(self.envs) > 1 and self.get_parameter("use_sim_time").value:
+            self.get_logger().warn("several robots publish no common /clock (sim_node publish_clock:=false): "
+                                   "this node's clock stands still with use_sim_time; each robot's time is its own "
+                                   "observation stamps")
         self.episodes_done: Counter[str] = Counter()
         self.create_timer(STATUS_PERIOD_SEC, self.publish_status)
         if self.robot_profile in SIM_TIME_PROFILES - {"sar_sim"} and not self.get_parameter("use_sim_time").value:
             self.get_logger().warn(f"robot_profile {self.robot_profile} runs on the simulator's /clock: start the "
                                    "agent with -p use_sim_time:=true, or its command stamps are wall time")
+
+    @property
+    def env(self) -> RosEnv:
+        """The first robot's env (the only one unless ``robots`` lists several)."""
+        return self.envs[0]
+
+    @property
+    def recorder(self) -> EpisodeRecorder:
+        return self.recorders[0]
+
+    def _robot_node(self, namespace: str) -> Node:
+        # Not the process's command line (its -p and -r are this node's); the clock setting is shared.
+        return Node(names.AGENT_NODE_NAME, namespace=namespace, context=self.context, use_global_arguments=False,
+                    parameter_overrides=[self.get_parameter("use_sim_time")])
+
+    def _robot_bag_folder(self, namespace: str) -> Path:
+        return self.bag_folder / namespace.strip("/") if namespace else self.bag_folder
 
     @property
     def run_config(self) -> RunConfig:
@@ -197,7 +238,8 @@ class AgentNode(Node):
                         eval_seed=int(p["eval_seed"]), eval_epsilon=float(p["eval_epsilon"]),
                         output_dir=Path(p["output_dir"]), checkpoint=Path(p["checkpoint"]) if p["checkpoint"] else None,
                         shift=shifts[0], reconnect_timeout=float(p["reconnect_timeout"]),
-                        launch_id=str(p["launch_id"]))
+                        launch_id=str(p["launch_id"]), round_episodes=int(p["round_episodes"]))
+        self.robot_namespaces = robot_list(p["robots"])
         runs = [replace(run, shift=name) for name in shifts]
         env = RosEnvConfig(
             image_width=int(p["image_width"]), image_height=int(p["image_height"]), mode=str(p["control_mode"]),
@@ -223,21 +265,23 @@ class AgentNode(Node):
 
     # --- hooks: live state for plots and recorders -------------------------------------------
     def on_run_start(self, mode: str, first_episode: int) -> None:
-        self.recorder.start(append=first_episode > 0)  # the invocation's first run opens its bag
+        for recorder in self.recorders:
+            recorder.start(append=first_episode > 0)  # the invocation's first run opens its bag
         self._check_recording()
 
-    def on_episode_start(self, mode: str, episode: int) -> None:
-        self.recorder.begin_episode(mode, episode)
+    def on_episode_start(self, mode: str, episode: int, robot: int = 0) -> None:
+        self.recorders[robot].begin_episode(mode, episode)
         self._check_recording()
 
-    def on_episode_broken(self, mode: str, episode: int) -> None:
-        self.recorder.discard_episode()
+    def on_episode_broken(self, mode: str, episode: int, robot: int = 0) -> None:
+        self.recorders[robot].discard_episode(mode, episode)
 
     def _check_recording(self) -> None:
         """A bag write failed (in whichever thread): noted once in the run's summary, and with
         on_record_error:=stop the run stops here, in the training thread."""
-        recorder, runner = self.recorder, self.runner
-        if not recorder.failure or runner is None:
+        runner = self.runner
+        recorder = next((r for r in self.recorders if r.failure), None)
+        if recorder is None or runner is None:
             return
         stopped = runner.faults["recording_stopped"]
         if not stopped or stopped[-1]["error"] != recorder.failure:
@@ -250,11 +294,15 @@ class AgentNode(Node):
         values = {"mode": record.mode, "episode": record.episode, "step": record.step, "action": record.action,
                   "reward": f"{record.reward:.6f}", "epsilon": f"{record.epsilon:.4f}",
                   "q_values": ",".join(f"{q:.5f}" for q in record.q_values),
-                  "distance": f"{record.distance:.5f}"}
+                  "distance": f"{record.distance:.5f}", "robot": self._robot_label(record.robot)}
         msg = _status(names.STEP_STATUS_NAME, names.STEP_KEYS, values, record.stamp_ns)
         publish(self._step_pub, msg, self.context)  # the context may be shut down from outside
-        self.recorder.record(names.TOPIC_AGENT_STEP, msg, record.stamp_ns)
+        self.recorders[record.robot].record(names.TOPIC_AGENT_STEP, msg, record.stamp_ns)
         self._check_recording()
+
+    def _robot_label(self, robot: int) -> str:
+        """A robot's namespace in agent/* records ('' for the single robot in the node's namespace)."""
+        return self.robot_namespaces[robot] if self.robot_namespaces else ""
 
     def on_episode_end(self, record: EpisodeRecord) -> None:
         values = {"mode": record.mode, "part": record.part, "episode": record.episode, "steps": record.steps,
@@ -262,20 +310,24 @@ class AgentNode(Node):
                   "epsilon": f"{record.epsilon:.4f}", "loss": f"{record.loss:.6f}",
                   "arena_seed": record.arena_seed, "arena_index": record.arena_index,
                   "steps_per_second": f"{record.steps_per_second:.2f}", "wall_time": f"{record.wall_time:.3f}",
-                  "shift": record.shift}
-        stamp_ns = self.env.stamp_ns  # the episode's last observation
+                  "shift": record.shift, "robot": self._robot_label(record.robot)}
+        stamp_ns = self.envs[record.robot].stamp_ns  # the episode's last observation
         msg = _status(names.EPISODE_STATUS_NAME, names.EPISODE_KEYS, values, stamp_ns)
         publish(self._episode_pub, msg, self.context)  # the context may be shut down from outside
-        self.recorder.record(names.TOPIC_AGENT_EPISODE, msg, stamp_ns)
-        self.recorder.end_episode()
+        recorder = self.recorders[record.robot]
+        if recorder.recording(record.mode, record.episode):  # not if the robot ran another since (a lost robot)
+            recorder.record(names.TOPIC_AGENT_EPISODE, msg, stamp_ns)
+            recorder.end_episode()
         self.episodes_done[record.mode] += 1
         self._check_recording()
 
     def publish_status(self) -> None:
         """agent/status: what the env counted (frames, rejected messages, timeouts, commands), the
         camera check, and episodes done; a robot's problems show here while it runs."""
-        values = {**{f"episodes_{mode}": n for mode, n in self.episodes_done.items()}, **self.env.counters,
+        values = {**{f"episodes_{mode}": n for mode, n in self.episodes_done.items()},
                   "robot_profile": self.robot_profile}
+        for env in self.envs:  # several robots: each one's counters under its namespace
+            values.update({f"{env.robot_name}/{k}" if len(self.envs) > 1 else k: v for k, v in env.counters.items()})
         camera = self.env.camera
         if camera is not None:
             values.update(camera=f"{camera.width}x{camera.height}", camera_fov=f"{camera.cropped_fov:.3f}")
@@ -283,7 +335,7 @@ class AgentNode(Node):
                                   name=names.STATUS_NAME, message=self.run_config.mode)
         status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(values.items())]
         msg = DiagnosticArray(status=[status])
-        msg.header.stamp = seconds_to_time(self.env.stamp_ns / 1e9)
+        msg.header.stamp = seconds_to_time(max(env.stamp_ns for env in self.envs) / 1e9)
         try:
             self._status_pub.publish(msg)
         except Exception:  # noqa: BLE001 - a context shut down under the timer: the status is not worth an error
@@ -339,7 +391,8 @@ def _run(interrupts: InterruptOnce) -> int:
     code = 0
     try:
         node = AgentNode()
-        executor.add_node(node)
+        for each in node.robot_nodes:
+            executor.add_node(each)
         spinner.start()
         dqn = learner_config(**node.overrides)
         log = node.get_logger().info
@@ -352,7 +405,7 @@ def _run(interrupts: InterruptOnce) -> int:
         try:
             for run in node.runs:  # one, or with shift:=all the nominal evaluation and one per shift
                 log(f"run: {run}")
-                runners.append(Runner(node.env, run, dqn, hooks=node, log=log, should_stop=stop_asked))
+                runners.append(Runner(node.envs, run, dqn, hooks=node, log=log, should_stop=stop_asked))
                 node.runner = runners[-1]
                 runners[-1].execute()
                 if not runners[-1].complete:
@@ -378,8 +431,10 @@ def _run(interrupts: InterruptOnce) -> int:
         if spinner.is_alive():  # no thread may be inside rclpy while the node and context go away
             spinner.join(timeout=5.0)
         if node is not None:
-            node.recorder.close()
-            node.destroy_node()
+            for recorder in node.recorders:
+                recorder.close()
+            for each in node.robot_nodes:
+                each.destroy_node()
         rclpy.try_shutdown()
     return code
 

@@ -436,6 +436,9 @@ class DQNLearner:
         self.augment_rng = np.random.default_rng(augment_seed)  # draws only in train_step, one update at a time
         self.replay = ReplayBuffer(cfg.buffer_size, cfg.observation_shape, replay_seed)
         self.returns = NStepReturns(cfg.n_step, cfg.gamma, self.replay)
+        # Several robots in one run: one n-step stream per robot (robot 0's is ``returns``). Each
+        # stream is empty between episodes, which is when checkpoints are written.
+        self._streams: dict[int, NStepReturns] = {0: self.returns}
         self.env_steps = 0
         self.gradient_steps = 0
         self.episodes_done = 0
@@ -465,9 +468,11 @@ class DQNLearner:
         terminated: bool,
         truncated: bool,
         stalled: bool = False,
+        robot: int = 0,
     ) -> None:
         """Feed one env transition; n-step transitions go to replay when complete. ``stalled``: the
-        robot neither moved nor turned in it (task.stalled), which costs ``stall_penalty``."""
+        robot neither moved nor turned in it (task.stalled), which costs ``stall_penalty``;
+        ``robot``: which of several robots stepping at once took it (each has its own n-step stream)."""
         self._check_obs(obs, "obs")
         self._check_obs(next_obs, "next_obs")
         if not 0 <= action < self.cfg.num_actions:
@@ -475,14 +480,19 @@ class DQNLearner:
         cost = self.cfg.step_cost + (self.cfg.stall_penalty if stalled else 0.0)
         learned_reward = (float(reward) - cost) * self.cfg.reward_scale
         step = PendingStep(np.array(obs, dtype=np.uint8), int(action), learned_reward)
-        self.returns.add(step, next_obs, terminated, truncated)
+        self._stream(robot).add(step, next_obs, terminated, truncated)
         self.env_steps += 1
         if terminated or truncated:
             self.episodes_done += 1
 
+    def _stream(self, robot: int) -> NStepReturns:
+        if robot not in self._streams:
+            self._streams[robot] = NStepReturns(self.cfg.n_step, self.cfg.gamma, self.replay)
+        return self._streams[robot]
+
     @property
     def pending(self) -> deque[PendingStep]:
-        """The steps whose n-step return is not complete yet."""
+        """The steps (of robot 0) whose n-step return is not complete yet."""
         return self.returns.pending
 
     # -------------------------------------------------------------- learning
@@ -562,6 +572,8 @@ class DQNLearner:
         """
         if self.background.running:
             raise RuntimeError("state_dict() while an update is running: call settle() first")
+        if any(stream.pending for robot, stream in self._streams.items() if robot != 0):
+            raise RuntimeError("state_dict() while a robot other than 0 is inside an episode")
         return {
             "format_version": STATE_FORMAT_VERSION,
             "config": self.cfg.to_dict(),
@@ -584,6 +596,10 @@ class DQNLearner:
         for name, value in state["counters"].items():
             setattr(self, name, int(value))
         self.returns.load_state_dict(state["n_step"])
+        for robot, stream in self._streams.items():
+            if robot != 0:
+                stream.pending.clear()
+                stream.last_next_obs = None
         set_generator_state(self.act_rng, state["act_rng"])
         if "augment_rng" in state:  # absent from checkpoints that predate augmentation (which never drew from it)
             set_generator_state(self.augment_rng, state["augment_rng"])

@@ -227,8 +227,9 @@ class RosEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"]}
 
     def __init__(self, node: Node, config: RosEnvConfig | None = None, task_config: TaskConfig | None = None,
-                 tap: MessageTap | None = None) -> None:
+                 tap: MessageTap | None = None, robot_name: str = "") -> None:
         self.node = node
+        self.robot_name = robot_name or node.get_namespace()  # for logs: which robot (its namespace)
         self.config = config or RosEnvConfig()
         self.task_config = task_config or TaskConfig()
         self.observation_space = observation_space(self.config.image_height, self.config.image_width)
@@ -539,6 +540,14 @@ class RosEnv(gym.Env):
                 raise GraphConflict(problem(name, count))
             self._check_running()
             time.sleep(0.1)
+
+    def available(self) -> bool:
+        """Whether the simulator seems to be there (its reset service and camera on the graph): a
+        quick look, no waiting, before a lost robot is tried again."""
+        self._check_running()
+        if self.config.reset_mode == SERVICE_RESET_MODE and not self._reset_client.service_is_ready():
+            return False
+        return self.node.count_publishers(self.node.resolve_topic_name(self.config.subscribed_image_topic)) > 0
 
     def reconnect(self) -> None:
         """Forget the lost world: what it left queued, its clock, the appearance it was set to.

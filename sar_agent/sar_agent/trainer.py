@@ -62,6 +62,9 @@ class RunConfig:
     # eval / random: an evaluation started again with the same launch_id (a supervisor's restart of
     # a dead agent) resumes where it stopped; '' = always from its first episode. Training always resumes.
     launch_id: str = ""
+    # Several robots: the episodes handed out between two checkpoints (a round; never across the
+    # end of a part); 0 = one per robot. A robot lost runs its round again from the checkpoint.
+    round_episodes: int = 0
 
     def __post_init__(self) -> None:
         if self.mode not in (TRAIN, EVAL, RANDOM):
@@ -69,8 +72,10 @@ class RunConfig:
         if self.shift and (self.mode == TRAIN or self.shift not in SHIFTS):
             raise ValueError(f"shift must be '' or, in eval and random mode, one of {', '.join(SHIFTS)}; "
                              f"got '{self.shift}' in {self.mode} mode")
-        if self.episodes < 0 or self.eval_episodes < 0 or self.episodes_per_part <= 0 or self.max_steps < 0:
-            raise ValueError("episode counts and max_steps must be non-negative (episodes_per_part positive)")
+        if (self.episodes < 0 or self.eval_episodes < 0 or self.episodes_per_part <= 0 or self.max_steps < 0
+                or self.round_episodes < 0):
+            raise ValueError("episode counts, max_steps and round_episodes must be non-negative "
+                             "(episodes_per_part positive)")
         if not 0.0 <= self.eval_epsilon <= 1.0:
             raise ValueError(f"eval_epsilon must be in [0, 1], got {self.eval_epsilon}")
         if not self.reconnect_timeout >= 0:
@@ -141,6 +146,7 @@ class StepRecord:
     q_values: list[float]
     distance: float
     stamp_ns: int
+    robot: int = 0  # which of the run's robots took it (the index in ``robots``)
 
 
 class _Transition(NamedTuple):
@@ -154,6 +160,7 @@ class _Transition(NamedTuple):
     truncated: bool
     record: StepRecord
     stalled: bool  # the robot neither moved nor turned (task.stalled)
+    robot: int
 
 
 @dataclass
@@ -172,6 +179,7 @@ class EpisodeRecord:
     wall_time: float  # s, this episode
     final_distance: float
     shift: str = ""  # the simulator's evaluation shift ('' = none)
+    robot: int = 0  # which of the run's robots ran it (the index in the agent's ``robots``)
 
     @classmethod
     def from_dict(cls, row: dict[str, Any]) -> EpisodeRecord:
@@ -183,20 +191,21 @@ class EpisodeRecord:
 
 class RunHooks(Protocol):
     def on_run_start(self, mode: str, first_episode: int) -> None: ...  # after resuming (0: a fresh run)
-    def on_episode_start(self, mode: str, episode: int) -> None: ...  # before the env resets
+    def on_episode_start(self, mode: str, episode: int, robot: int) -> None: ...  # before the env resets
     def on_step(self, record: StepRecord) -> None: ...
     def on_episode_end(self, record: EpisodeRecord) -> None: ...
-    def on_episode_broken(self, mode: str, episode: int) -> None: ...  # the world was lost: it runs again
+    # The world of one robot was lost: each episode its round had begun (on ``robot``) runs again.
+    def on_episode_broken(self, mode: str, episode: int, robot: int) -> None: ...
 
 
 class NoHooks:
     def on_run_start(self, mode: str, first_episode: int) -> None:
         pass
 
-    def on_episode_start(self, mode: str, episode: int) -> None:
+    def on_episode_start(self, mode: str, episode: int, robot: int) -> None:
         pass
 
-    def on_episode_broken(self, mode: str, episode: int) -> None:
+    def on_episode_broken(self, mode: str, episode: int, robot: int) -> None:
         pass
 
     def on_step(self, record: StepRecord) -> None:
@@ -220,12 +229,13 @@ def learner_from_checkpoint(path: Path, fallback: DQNConfig) -> DQNLearner:
     return learner
 
 
-def format_episode(record: EpisodeRecord, total: int, eta_seconds: float) -> str:
+def format_episode(record: EpisodeRecord, total: int, eta_seconds: float, robots: int = 1) -> str:
     """One log line per episode: part, episode, epsilon, steps, success, return, loss, speed, ETA."""
     return (f"[{record.mode}] part {record.part + 1} ep {record.episode + 1:4d}/{total} "
             f"eps {record.epsilon:.2f} steps {record.steps:4d} success {int(record.success)} "
             f"return {record.episode_return:8.2f} loss {record.loss:8.4f} "
-            f"{record.steps_per_second:6.1f} steps/s ETA {eta_seconds / 60:5.1f} min")
+            f"{record.steps_per_second:6.1f} steps/s ETA {eta_seconds / 60:5.1f} min"
+            + (f" robot {record.robot}" if robots > 1 else ""))
 
 
 def write_episode_log(path: Path, records: list[EpisodeRecord]) -> None:
@@ -341,6 +351,46 @@ class RunFiles:
                               json.dumps(summary, indent=2, default=float))
 
 
+class RobotLost(Exception):
+    """One robot's world was lost inside a round (the round runs again without it)."""
+
+    def __init__(self, robot: int, error: SimulatorLost, begun: list[tuple[int, int]]) -> None:
+        super().__init__(f"robot {robot}: {error}")
+        self.robot, self.error, self.begun = robot, error, begun  # begun: (episode, robot) in the round
+
+
+@dataclass
+class _Outage:
+    since: float  # monotonic s of the first loss
+    reason: str
+    pause: float  # s until the next try, doubling per failed try
+    retry_at: float
+
+
+@dataclass
+class _Episode:
+    """One robot's episode under way."""
+
+    robot: int
+    episode: int
+    mode: str
+    epsilon: float
+    arena_seed: int
+    options: dict[str, Any]
+    frames: FrameStack
+    obs: np.ndarray
+    action: int
+    q_values: list[float]
+    distance: float
+    pose: Any
+    started: float  # perf_counter s, after the reset
+    steps: int = 0
+    episode_return: float = 0.0
+    success: bool = False
+    losses: list[float] = field(default_factory=list)
+    unfinished: _Transition | None = None  # the previous step, stored while the next one runs
+
+
 @dataclass
 class Runner:
     """Runs one mode of the protocol on an env: the episode loop; resumable in train mode.
@@ -351,7 +401,7 @@ class Runner:
     episode runs again from its start once the simulator is back.
     """
 
-    env: Any
+    env: Any  # one env, or a list of them: several robots stepping together (``robots``)
     run: RunConfig
     dqn: DQNConfig
     hooks: RunHooks = field(default_factory=NoHooks)
@@ -363,6 +413,11 @@ class Runner:
     faults: dict[str, list[Any]] = field(default_factory=lambda: {"interruptions": [], "recording_stopped": []})
 
     def __post_init__(self) -> None:
+        self.envs: list[Any] = list(self.env) if isinstance(self.env, (list, tuple)) else [self.env]
+        if not self.envs:
+            raise ValueError("a run needs at least one env")
+        self._robot_names = [str(getattr(env, "robot_name", index)) for index, env in enumerate(self.envs)]
+        self._down: dict[int, _Outage] = {}  # robots whose world was lost, by index
         self.files = RunFiles(self.run)
         self.selection = ModelSelection(self.dqn, self.run)
         self.learner = DQNLearner(self.dqn) if self.run.mode != RANDOM else None
@@ -431,17 +486,17 @@ class Runner:
         total, started = self.run.episode_count, time.perf_counter()
         done_at_start = self.next_episode
         while not self.should_stop() and self._validate_if_due() and self.next_episode < total:
-            record = self._whole_episode(self.next_episode, self.run.mode, self._epsilon(self.next_episode),
-                                         self.run.arena_seed, self.run.step_limit)
-            if record is None:
+            records = self._whole_round(self._next_round(), self.run.mode, self.run.arena_seed, self.run.step_limit)
+            if records is None:
                 break
-            self.records.append(record)
-            self.next_episode += 1
+            self.records.extend(records)
+            self.next_episode += len(records)
             self._persist()
-            self.hooks.on_episode_end(record)
             done = self.next_episode - done_at_start
             eta = (time.perf_counter() - started) / done * (total - self.next_episode)
-            self.log(format_episode(record, total, eta))
+            for record in records:
+                self.hooks.on_episode_end(record)
+                self.log(format_episode(record, total, eta, len(self.envs)))
         if self.complete:
             self.write_summary(sum(r.wall_time for r in self.records))
         return self.records
@@ -451,41 +506,105 @@ class Runner:
         """Every episode of the run done, and every validation due (a stop can come before either)."""
         return self.next_episode >= self.run.episode_count and self.selection.due(self.next_episode) is None
 
+    def _next_round(self) -> range:
+        """The episodes handed out before the next checkpoint: one per robot (or round_episodes),
+        never across the end of a part (where validation and Table 1 look)."""
+        start, per_part = self.next_episode, self.run.episodes_per_part
+        size = self.run.round_episodes or len(self.envs)
+        return range(start, min(start + size, self.run.episode_count, (start // per_part + 1) * per_part))
+
     # --- a lost world ----------------------------------------------------------------------
-    def _whole_episode(self, episode: int, mode: str, epsilon: float, arena_seed: int, step_limit: int,
-                       part: int | None = None) -> EpisodeRecord | None:
-        """One episode, run again from its start for as long as the world breaks it off (up to
-        reconnect_timeout); None when the run is asked to stop while it waits."""
-        lost: SimulatorLost | None = None
-        lost_since, pause = 0.0, RECONNECT_FIRST_PAUSE_SEC
+    def _whole_round(self, episodes: range, mode: str, arena_seed: int, step_limit: int,
+                     part: int | None = None) -> list[EpisodeRecord] | None:
+        """A round of episodes on the robots that answer, run again from its start for as long as
+        a world breaks it off (a robot lost is left out and tried again later; with none left the
+        run waits up to reconnect_timeout); None when the run is asked to stop while it waits."""
+        lost_since, first_reason, lost_robots = None, "", []
         while True:
-            generators = self._generators()
-            try:
-                record = self._run_episode(episode, mode, epsilon, arena_seed, step_limit, part)
-                break
-            except SimulatorLost as error:
-                self.hooks.on_episode_broken(mode, episode)
-                self._rewind(mode, generators)
-                if lost is None:
-                    lost, lost_since = error, time.monotonic()
-                    self.log(f"[{mode}] episode {episode + 1} broken off: {error}. Waiting up to "
-                             f"{self.run.reconnect_timeout:.0f} s for the simulator (its reset service and "
-                             "observations); the episode then runs again from its start")
-                if time.monotonic() - lost_since > self.run.reconnect_timeout:
-                    raise TimeoutError(f"the simulator did not come back within {self.run.reconnect_timeout:.0f} s "
-                                       f"({lost}); start the run again once it runs: it resumes from its last "
-                                       "checkpoint") from error
-                if not self._pause(pause):
+            robots = self._robots_to_use()
+            if robots:
+                generators = self._generators()
+                try:
+                    records = self._run_round(episodes, robots, mode, arena_seed, step_limit, part)
+                    break
+                except RobotLost as lost:
+                    for episode, robot in lost.begun:
+                        self.hooks.on_episode_broken(mode, episode, robot)
+                    self._rewind(mode, generators)
+                    self._mark_down(lost.robot, lost.error, mode, episodes.start)
+                    if lost_since is None:
+                        lost_since, first_reason = time.monotonic(), str(lost.error)
+                    lost_robots.append(lost.robot)
+            self._check_outage_timeout()
+            if len(self._down) < len(self.envs):  # robots left: the round runs again at once
+                if self.should_stop():
                     return None
-                pause = min(2.0 * pause, RECONNECT_LONGEST_PAUSE_SEC)
-                if hasattr(self.env, "reconnect"):
-                    self.env.reconnect()
-        if lost is not None:
+            elif not self._pause(self._seconds_to_next_retry()):
+                return None
+        if lost_since is not None:
             waited = time.monotonic() - lost_since
-            self.faults["interruptions"].append({"mode": mode, "episode": episode, "reason": str(lost),
-                                                 "lost_s": round(waited, 3)})
-            self.log(f"[{mode}] simulator back after {waited:.1f} s: episode {episode + 1} ran again from its start")
-        return record
+            entry: dict[str, Any] = {"mode": mode, "episode": episodes.start, "reason": first_reason,
+                                     "lost_s": round(waited, 3)}
+            if len(self.envs) > 1:
+                entry["robots_lost"] = lost_robots
+            self.faults["interruptions"].append(entry)
+            self.log(f"[{mode}] simulator back after {waited:.1f} s: {self._round_name(episodes)} ran again from "
+                     "the start")
+        self._note_robots_back(mode, robots)
+        return records
+
+    def _round_name(self, episodes: range) -> str:
+        first, last = episodes.start + 1, episodes.stop
+        return f"episode {first}" if first == last else f"episodes {first}-{last}"
+
+    def _robots_to_use(self) -> list[int]:
+        """Robots up, and robots down whose next try is due and that answer again (reconnected)."""
+        now, robots = time.monotonic(), []
+        for robot, env in enumerate(self.envs):
+            outage = self._down.get(robot)
+            if outage is not None:
+                if now < outage.retry_at or not getattr(env, "available", lambda: True)():
+                    continue
+                if hasattr(env, "reconnect"):
+                    env.reconnect()
+            robots.append(robot)
+        return robots
+
+    def _mark_down(self, robot: int, error: SimulatorLost, mode: str, episode: int) -> None:
+        now, outage = time.monotonic(), self._down.get(robot)
+        if outage is None:
+            self._down[robot] = _Outage(now, str(error), RECONNECT_FIRST_PAUSE_SEC, now + RECONNECT_FIRST_PAUSE_SEC)
+            others = len(self.envs) - len(self._down)
+            where = (f"robot {robot} ({self._robot_names[robot]}) lost" if len(self.envs) > 1 else "broken off")
+            then = (f"The round runs again from its start on the {others} other robot(s), and robot {robot} is "
+                    "tried again as it comes back" if others else
+                    f"Waiting up to {self.run.reconnect_timeout:.0f} s for the simulator (its reset service and "
+                    "observations); the episode then runs again from its start")
+            self.log(f"[{mode}] episode {episode + 1} {where}: {error}. {then}")
+        else:
+            outage.pause = min(2.0 * outage.pause, RECONNECT_LONGEST_PAUSE_SEC)
+            outage.retry_at = now + outage.pause
+
+    def _check_outage_timeout(self) -> None:
+        if len(self._down) < len(self.envs):
+            return
+        since = min(outage.since for outage in self._down.values())
+        if time.monotonic() - since > self.run.reconnect_timeout:
+            reason = self._down[min(self._down, key=lambda r: self._down[r].since)].reason
+            raise TimeoutError(f"the simulator did not come back within {self.run.reconnect_timeout:.0f} s "
+                               f"({reason}); start the run again once it runs: it resumes from its last "
+                               "checkpoint")
+
+    def _seconds_to_next_retry(self) -> float:
+        return max(0.0, min(o.retry_at for o in self._down.values()) - time.monotonic()) if self._down else 0.0
+
+    def _note_robots_back(self, mode: str, robots: list[int]) -> None:
+        """Robots down that just ran a whole round are up again."""
+        for robot in [r for r in robots if r in self._down]:
+            outage = self._down.pop(robot)
+            if len(self.envs) > 1:
+                self.log(f"[{mode}] robot {robot} ({self._robot_names[robot]}) back after "
+                         f"{time.monotonic() - outage.since:.1f} s")
 
     def _pause(self, seconds: float) -> bool:
         """Sleeps, waking for a stop request; False if the run is to stop."""
@@ -509,8 +628,8 @@ class Runner:
             set_generator_state(self.learner.act_rng, states["act"])
 
     def _rewind(self, mode: str, generators: dict[str, Any]) -> None:
-        """Back to the state the broken episode began with: a training episode to the last
-        checkpoint (written after every episode), any other to its generators."""
+        """Back to the state the broken round began with: a training round to the last checkpoint
+        (written after every round), any other to its generators."""
         if mode == TRAIN:
             self.learner.settle()  # no update may still write the weights being replaced
             faults = self.faults  # what happened since the checkpoint happened all the same
@@ -524,72 +643,113 @@ class Runner:
             return epsilon_at(episode, self.dqn)
         return 1.0 if self.run.mode == RANDOM else self.run.eval_epsilon
 
-    def _stamp(self, info: dict[str, Any]) -> int:
+    def _stamp(self, robot: int, info: dict[str, Any]) -> int:
         """Sim time of the env's latest observation (an env attribute: info must not depend on history)."""
-        return int(getattr(self.env, "stamp_ns", info.get("stamp_ns", 0)))
+        return int(getattr(self.envs[robot], "stamp_ns", info.get("stamp_ns", 0)))
 
     def _act(self, obs: np.ndarray, epsilon: float) -> tuple[int, list[float]]:
         if self.learner is None:
-            return int(self._random_actions.integers(self.env.action_space.n)), []
+            return int(self._random_actions.integers(self.envs[0].action_space.n)), []
         action, q_values = self.learner.act(obs, epsilon)
         return action, [float(q) for q in q_values]
 
-    def _run_episode(self, episode: int, mode: str, epsilon: float, arena_seed: int, step_limit: int,
-                     part: int | None = None) -> EpisodeRecord:
+    # --- a round: robots step together ----------------------------------------------------
+    def _run_round(self, episodes: range, robots: list[int], mode: str, arena_seed: int, step_limit: int,
+                   part: int | None) -> list[EpisodeRecord]:
+        """The round's episodes on ``robots``, handed out in order (the lowest robot first) as robots
+        become free. Each tick all robots under way step together: every command goes out, then
+        the previous steps are stored and learned from (one update check per env step), then every
+        observation comes in, in robot order. The order depends on episode lengths alone, so a run
+        is the same whatever the timing; with one robot it is one episode, exactly as always."""
         training = mode == TRAIN
+        queue, active = deque(episodes), {}
+        begun: list[tuple[int, int]] = []
+        finished: list[EpisodeRecord] = []
+        robot = robots[0]
+        try:
+            for robot in robots:
+                if queue:
+                    begun.append((queue[0], robot))
+                    active[robot] = self._begin_episode(robot, queue.popleft(), mode, arena_seed, step_limit)
+            while active:
+                ticking = sorted(active)
+                for robot in ticking:
+                    self.envs[robot].step_async(active[robot].action)
+                for robot in ticking:
+                    self._learn_while_stepping(active[robot], training)
+                for robot in ticking:
+                    if not self._step_episode(active[robot], training):
+                        continue
+                    finished.append(self._end_episode(active.pop(robot), training, part))
+                    if queue:
+                        begun.append((queue[0], robot))
+                        active[robot] = self._begin_episode(robot, queue.popleft(), mode, arena_seed, step_limit)
+        except SimulatorLost as error:
+            raise RobotLost(robot, error, begun) from error
+        return sorted(finished, key=lambda record: record.episode)
+
+    def _begin_episode(self, robot: int, episode: int, mode: str, arena_seed: int, step_limit: int) -> _Episode:
+        training = mode == TRAIN
+        epsilon = self._epsilon(episode) if mode == self.run.mode else 0.0  # validation is greedy
         options = {"arena_seed": arena_seed, "arena_index": episode, "max_steps": step_limit,
                    # Training episodes are randomized as the learner's preset says; the others as the
                    # simulator itself is set up ('' : nominal unless its randomize.* say otherwise).
                    "randomization": self.learner.cfg.randomization if training else "",
                    "shift": self.run.shift if mode in (EVAL, RANDOM) else ""}
-        self.hooks.on_episode_start(mode, episode)  # first, so a recorder sees the reset too
-        obs, info = self.env.reset(options=options)
+        self.hooks.on_episode_start(mode, episode, robot)  # first, so a recorder sees the reset too
+        obs, info = self.envs[robot].reset(options=options)
         frames = FrameStack(self.learner.cfg.frame_stack if self.learner else 1)
         obs = frames.reset(obs)
-        started, losses = time.perf_counter(), []
-        episode_return, steps, success = 0.0, 0, False
-        distance = float(info.get("distance", math.nan))
-        pose = info.get("pose")
+        started = time.perf_counter()
         action, q_values = self._act(obs, epsilon)
-        unfinished: _Transition | None = None
-        while True:
-            self.env.step_async(action)
-            # While the simulator (another process, under ROS) moves the robot: store the previous
-            # step and learn. Same order of replay writes, updates and RNG draws as storing it
-            # before acting, so results do not depend on it; only the waiting overlaps.
-            if unfinished is not None:
-                self._finish(unfinished, training)
-                unfinished = None
-            loss = self.learner.train_step_if_due() if training else None
-            if loss is not None:
-                losses.append(loss)
-            next_obs, reward, terminated, truncated, info = self.env.step_wait()
-            next_obs = frames.push(next_obs)
-            steps += 1
-            episode_return += reward
-            distance = float(info.get("distance", math.nan))
-            next_pose = info.get("pose")
-            transition = _Transition(obs, action, float(reward), next_obs, terminated, truncated,
-                                     StepRecord(mode, episode, steps, action, float(reward), epsilon, q_values,
-                                                distance, self._stamp(info)),
-                                     pose is not None and next_pose is not None and stalled(pose, next_pose))
-            pose = next_pose
-            if terminated or truncated:
-                self._finish(transition, training)
-                success = bool(terminated)
-                break
-            obs = next_obs
-            action, q_values = self._act(obs, epsilon)  # the next command goes out before the bookkeeping
-            unfinished = transition
+        return _Episode(robot, episode, mode, epsilon, arena_seed, options, frames, obs, action, q_values,
+                        float(info.get("distance", math.nan)), info.get("pose"), started)
+
+    def _learn_while_stepping(self, run: _Episode, training: bool) -> None:
+        """While the simulator (another process, under ROS) moves the robot: store the previous
+        step and learn. Same order of replay writes, updates and RNG draws as storing it before
+        acting, so results do not depend on it; only the waiting overlaps."""
+        if run.unfinished is not None:
+            self._finish(run.unfinished, training)
+            run.unfinished = None
+        loss = self.learner.train_step_if_due() if training else None
+        if loss is not None:
+            run.losses.append(loss)
+
+    def _step_episode(self, run: _Episode, training: bool) -> bool:
+        """Takes the robot's observation; True if its episode ended with it."""
+        next_obs, reward, terminated, truncated, info = self.envs[run.robot].step_wait()
+        next_obs = run.frames.push(next_obs)
+        run.steps += 1
+        run.episode_return += reward
+        run.distance = float(info.get("distance", math.nan))
+        next_pose = info.get("pose")
+        transition = _Transition(run.obs, run.action, float(reward), next_obs, terminated, truncated,
+                                 StepRecord(run.mode, run.episode, run.steps, run.action, float(reward), run.epsilon,
+                                            run.q_values, run.distance, self._stamp(run.robot, info), run.robot),
+                                 run.pose is not None and next_pose is not None and stalled(run.pose, next_pose),
+                                 run.robot)
+        run.pose = next_pose
+        if terminated or truncated:
+            self._finish(transition, training)
+            run.success = bool(terminated)
+            return True
+        run.obs = next_obs
+        run.action, run.q_values = self._act(next_obs, run.epsilon)  # the next command goes out before the bookkeeping
+        run.unfinished = transition
+        return False
+
+    def _end_episode(self, run: _Episode, training: bool, part: int | None) -> EpisodeRecord:
         if training:  # a background update (async_update) lands inside its episode, before the checkpoint
             last_loss = self.learner.settle()
             if last_loss is not None:
-                losses.append(last_loss)
-        wall = time.perf_counter() - started
-        return EpisodeRecord(mode, episode // self.run.episodes_per_part if part is None else part, episode,
-                             steps, success, float(episode_return), epsilon,
-                             float(np.mean(losses)) if losses else math.nan, arena_seed, episode,
-                             steps / wall if wall > 0 else 0.0, wall, distance, options["shift"])
+                run.losses.append(last_loss)
+        wall = time.perf_counter() - run.started
+        return EpisodeRecord(run.mode, run.episode // self.run.episodes_per_part if part is None else part,
+                             run.episode, run.steps, run.success, float(run.episode_return), run.epsilon,
+                             float(np.mean(run.losses)) if run.losses else math.nan, run.arena_seed, run.episode,
+                             run.steps / wall if wall > 0 else 0.0, wall, run.distance, run.options["shift"],
+                             run.robot)
 
     # --- validation (model selection) -----------------------------------------------------
     def _validate_if_due(self) -> bool:
@@ -623,10 +783,11 @@ class Runner:
             if self.should_stop():
                 return None
             # The evaluation limit, unless the run sets its own (then it holds for validation too).
-            record = self._whole_episode(index, VALIDATE, 0.0, self.run.validation_seed,
-                                         self.run.max_steps or EVAL_STEP_LIMIT, part=part - 1)
-            if record is None:
+            round_records = self._whole_round(range(index, index + 1), VALIDATE, self.run.validation_seed,
+                                              self.run.max_steps or EVAL_STEP_LIMIT, part=part - 1)
+            if round_records is None:
                 return None
+            record = round_records[0]
             records.append(record)
             self.hooks.on_episode_end(record)
             self.log(format_episode(record, count, (time.perf_counter() - started) / (index + 1) * (count - index - 1)))
@@ -636,7 +797,7 @@ class Runner:
         """Replay (when training) and the step hooks (live state, recorder) for one finished step."""
         if training:
             self.learner.observe(transition.obs, transition.action, transition.reward, transition.next_obs,
-                                 transition.terminated, transition.truncated, transition.stalled)
+                                 transition.terminated, transition.truncated, transition.stalled, transition.robot)
         self.hooks.on_step(transition.record)
 
     # --- persistence ----------------------------------------------------------------------

@@ -57,10 +57,10 @@ TYPE_NAMES: dict[str, str] = {
 
 # Keys of the agent's DiagnosticArray records (status[0].values, KeyValue strings).
 STEP_STATUS_NAME = "sar_agent/step"
-STEP_KEYS = ("mode", "episode", "step", "action", "reward", "epsilon", "q_values", "distance")
+STEP_KEYS = ("mode", "episode", "step", "action", "reward", "epsilon", "q_values", "distance", "robot")
 EPISODE_STATUS_NAME = "sar_agent/episode"
 EPISODE_KEYS = (
     "mode", "part", "episode", "steps", "success", "return", "epsilon", "loss",
-    "arena_seed", "arena_index", "steps_per_second", "wall_time", "shift",
+    "arena_seed", "arena_index", "steps_per_second", "wall_time", "shift", "robot",
 )
 STATUS_NAME = "sar_agent/status"

@@ -8,6 +8,7 @@ sar_sim:
     real_time_factor: 1.0
     camera_hz: 10.0
     command_poll_period: 0.005
+    publish_clock: true  # false with several simulators on one graph (one /clock cannot come from N worlds)
     image_width: 52
     image_height: 39
     horizontal_fov: 0.84

@@ -60,6 +60,7 @@ class SimNodeConfig:
     # lockstep only: after a step, poll this long (wall s) for the next command before blocking
     # (see SubscriptionWaiter.wait for why); 0 = always block. An idle node never polls.
     command_poll_period: float = 0.005
+    publish_clock: bool = True  # false with several simulators on one graph (see the parameter)
 
     def __post_init__(self) -> None:
         if self.mode not in (LOCKSTEP, REALTIME):
@@ -93,6 +94,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("num_obstacles", _ARENA.num_obstacles, "boxes in the arena", 0, 200),
     ParameterSpec("physics_hz", _SIM.physics_hz, "physics steps per sim s", 30, 2000),
     ParameterSpec("dynamic_obstacles", _SIM.dynamic_obstacles, "boxes can be pushed (0.2 kg)"),
+    ParameterSpec("publish_clock", True, "publish sim time on /clock; false with several simulators on one graph "
+                  "(one /clock cannot come from N worlds: each robot's time is then its message stamps)"),
     ParameterSpec("command_poll_period", _NODE.command_poll_period, "lockstep: wall s to poll for the next "
                   "command after a step before blocking (0 = always block; an idle node never polls)",
                   0.0, COMMAND_WAIT_SEC),
@@ -162,7 +165,8 @@ class SimNode(Node):
                                randomization=RandomizationConfig(**randomization))
         node_config = SimNodeConfig(mode=str(p["mode"]), real_time_factor=float(p["real_time_factor"]),
                                     camera_hz=float(p["camera_hz"]),
-                                    command_poll_period=float(p["command_poll_period"]))
+                                    command_poll_period=float(p["command_poll_period"]),
+                                    publish_clock=bool(p["publish_clock"]))
         return sim_config, node_config
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -184,7 +188,8 @@ class SimNode(Node):
         self._odom_pub = self.create_publisher(Odometry, names.TOPIC_ODOM, qos.SENSOR_QOS)
         self._victim_pub = self.create_publisher(PoseStamped, names.TOPIC_VICTIM_POSE, qos.SENSOR_QOS)
         self._markers_pub = self.create_publisher(MarkerArray, names.TOPIC_ARENA_MARKERS, qos.LATCHED_QOS)
-        self._clock_pub = self.create_publisher(Clock, names.TOPIC_CLOCK, qos.CLOCK_QOS)
+        self._clock_pub = (self.create_publisher(Clock, names.TOPIC_CLOCK, qos.CLOCK_QOS)
+                           if self.node_config.publish_clock else None)
         self._status_pub = self.create_publisher(DiagnosticArray, "sim/status", qos.AGENT_STATE_QOS)
         # Lockstep commands are taken by spin_lockstep's waiter, off the executor (see sar_msgs_py.waiting).
         group: CallbackGroup | None = WaiterOnlyGroup() if self.node_config.mode == LOCKSTEP else None
@@ -302,8 +307,9 @@ class SimNode(Node):
         # before rendering (the client takes them while the camera renders), then image_raw, and
         # camera_info last, while the client is already deciding its next command. A subscriber
         # that wants a whole set waits for every topic it takes; none is a marker of the end.
-        self._clock_msg.clock = stamp
-        self._clock_pub.publish(self._clock_msg)
+        if self._clock_pub is not None:
+            self._clock_msg.clock = stamp
+            self._clock_pub.publish(self._clock_msg)
         self._odom_pub.publish(convert.odometry(state, stamp, self._odom_msg))
         self._victim_pub.publish(convert.victim_pose(self._world.victim_xy(), stamp, self._victim_msg))
         pixels = self._world.render()

@@ -48,3 +48,10 @@ def test_bench_soak_samples_both_nodes_of_a_training_run(tmp_path: Path) -> None
         assert re.search(rf"^{node} +\d+ +{FIGURE} MB +{FIGURE} MB +[+-]{FIGURE} MB", text, re.MULTILINE), node
     rows = (out / "soak.csv").read_text().splitlines()
     assert rows[0] == "elapsed_s,episodes,node,pid,rss_mb,fds" and len(rows) > 4
+
+
+def test_bench_robots_prints_steps_per_second_and_scaling_for_one_and_two_robots() -> None:
+    text = run_benchmark("bench_robots.py", "--robots", "1", "2", "--episodes", "4", "--max-steps", "15",
+                         "--modes", "random")
+    assert re.search(rf"random N=1: +{FIGURE} env steps/s", text), text
+    assert re.search(rf"random N=2: +{FIGURE} env steps/s .* {FIGURE}x N=1, efficiency {FIGURE}", text), text

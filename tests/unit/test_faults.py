@@ -70,7 +70,7 @@ class Broken(NoHooks):
         self.broken: list[tuple[str, int]] = []
         self.ended: list[int] = []
 
-    def on_episode_broken(self, mode: str, episode: int) -> None:
+    def on_episode_broken(self, mode: str, episode: int, robot: int = 0) -> None:
         self.broken.append((mode, episode))
 
     def on_episode_end(self, record: EpisodeRecord) -> None:

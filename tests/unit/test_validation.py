@@ -45,7 +45,7 @@ class Starts(NoHooks):
     def __init__(self) -> None:
         self.starts: list[tuple[str, int]] = []
 
-    def on_episode_start(self, mode: str, episode: int) -> None:
+    def on_episode_start(self, mode: str, episode: int, robot: int = 0) -> None:
         self.starts.append((mode, episode))
 
 

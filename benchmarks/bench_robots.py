@@ -1,0 +1,97 @@
+"""Collection throughput with N robots (simulators) on one learner, through ROS.
+
+For each N it starts ``sar_launch.py --robots N`` in random mode (collection alone) and in train
+mode with a preset (collection and learning, the preset's update ratio per env step), and reads
+env steps per second from the run's CSV log as it grows: from the end of the first round (after
+start-up) to the last episode. Prints steps/s, the ratio to N = 1 and the scaling efficiency
+steps/s(N) / (N x steps/s(1)), and the same per core of this machine.
+
+    .venv/bin/python benchmarks/bench_robots.py [--robots 1 2 3] [--episodes 24] [--max-steps 100]
+                                                [--preset strong] [--modes random train]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))
+
+ROOT = Path(__file__).resolve().parents[1]
+NO_POLLING = ("-p", "observation_poll_period:=0.0", "-s", "command_poll_period:=0.0")
+
+
+def steps_in(log: Path) -> tuple[int, int]:
+    """(episodes, env steps) in a run's CSV log so far."""
+    try:
+        with log.open() as handle:
+            rows = list(csv.DictReader(handle))
+    except (OSError, csv.Error):
+        return 0, 0
+    return len(rows), sum(int(row["steps"]) for row in rows if row.get("steps"))
+
+
+def measure(mode: str, robots: int, episodes: int, max_steps: int, preset: str, out: Path,
+            polling: bool) -> float:
+    """Env steps per second over the run after its first round."""
+    count = "episodes" if mode == "train" else "eval_episodes"
+    args = [sys.executable, str(ROOT / "launch_scripts" / "sar_launch.py"), mode, "--robots", str(robots),
+            "--output-dir", str(out), "--max-restarts", "0", "-p", f"{count}:={episodes}",
+            "-p", f"max_steps:={max_steps}", "-p", "record:=off", "-p", f"episodes_per_part:={episodes}",
+            *(("-p", f"preset:={preset}", "-p", "learning_starts:=200") if mode == "train" else ()),
+            *(() if polling else NO_POLLING)]
+    log = out / ("episodes.csv" if mode == "train" else f"random_{episodes}.csv")
+    with (out.parent / f"{out.name}.log").open("w") as output:
+        process = subprocess.Popen(args, stdout=output, stderr=subprocess.STDOUT)
+        first: tuple[float, int] | None = None
+        last: tuple[float, int] = (0.0, 0)
+        while process.poll() is None:
+            done, steps = steps_in(log)
+            now = time.monotonic()
+            if done and first is None:
+                first = (now, steps)
+            if steps != last[1]:
+                last = (now, steps)
+            time.sleep(0.05)
+        if process.returncode != 0:
+            raise SystemExit(f"{mode} with {robots} robots failed (code {process.returncode}); see {out}.log")
+    done, steps = steps_in(log)
+    if first is None or steps == first[1]:
+        raise SystemExit(f"{mode} with {robots} robots: too few episodes to measure (raise --episodes)")
+    return (steps - first[1]) / (last[0] - first[0])
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--robots", type=int, nargs="+", default=[1, 2, 3])
+    parser.add_argument("--episodes", type=int, default=24, help="per run, over all robots")
+    parser.add_argument("--max-steps", type=int, default=100, help="episode step limit")
+    parser.add_argument("--preset", default="strong")
+    parser.add_argument("--modes", nargs="+", default=["random", "train"], choices=["random", "train"])
+    parser.add_argument("--polling", action="store_true", help="keep the nodes' polling waits (default: block)")
+    args = parser.parse_args()
+    cores = os.cpu_count() or 1
+    print(f"{cores} cores; {args.episodes} episodes of at most {args.max_steps} steps per run; lockstep; "
+          f"preset {args.preset} in train mode; ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}")
+    with tempfile.TemporaryDirectory(prefix="bench_robots_") as folder:
+        for mode in args.modes:
+            base = None
+            for robots in args.robots:
+                out = Path(folder) / f"{mode}_{robots}"
+                rate = measure(mode, robots, args.episodes, args.max_steps, args.preset, out, args.polling)
+                base = base or (rate if robots == 1 else None)
+                ratio = f"{rate / base:5.2f}x N=1, efficiency {rate / (robots * base):4.2f}" if base else ""
+                print(f"{mode:6s} N={robots}: {rate:7.1f} env steps/s ({rate / cores:6.1f} per core) {ratio}",
+                      flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,184 @@
+"""Several robots, one learner (no ROS): DirectEnvs stepping together behind the same Runner.
+
+A run with N robots is deterministic, resumes exactly, hands a lost robot's round to the others,
+and a greedy evaluation gives the same episodes whichever robot runs them.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+import torch
+
+import sar_agent.trainer as trainer
+from sar_agent.checkpoint import load_checkpoint
+from sar_agent.envs import DirectEnv, SimulatorLost
+from sar_agent.trainer import CHECKPOINT_NAME, EpisodeRecord, NoHooks, RunConfig, Runner, StepRecord
+
+from configs import config_named
+
+PER_PART, MAX_STEPS, EPISODES = 3, 20, 6
+COMPARED = ("mode", "part", "episode", "steps", "success", "episode_return", "epsilon", "loss", "arena_seed",
+            "arena_index", "final_distance")
+
+
+def tiny() -> Any:
+    return config_named("strong", learning_starts=15, buffer_size=400, batch_size=8, target_update_interval=30,
+                        episodes_per_part=PER_PART, epsilon_decay_episodes=2)
+
+
+def comparable(records: list[EpisodeRecord], with_robot: bool = True) -> list[tuple]:
+    names = COMPARED + (("robot",) if with_robot else ())
+    return [tuple("nan" if isinstance(v, float) and math.isnan(v) else v for v in
+                  (getattr(r, name) for name in names)) for r in records]
+
+
+class LosingEnv(DirectEnv):
+    """DirectEnv whose world is lost once at each (episode, step) of ``lose_at`` (step 0: the reset)."""
+
+    def __init__(self, lose_at: list[tuple[int, int]] = (), unavailable_for: int = 0) -> None:
+        super().__init__()
+        self.lose_at = list(lose_at)
+        self.unavailable_for = unavailable_for  # answers "not available" this many times after a loss
+        self._unavailable = 0
+        self.reconnects = 0
+        self.episodes_run: list[int] = []
+        self._episode, self._steps = -1, 0
+
+    def _lose_if_due(self) -> None:
+        if (self._episode, self._steps) in self.lose_at:
+            self.lose_at.remove((self._episode, self._steps))
+            self._unavailable = self.unavailable_for
+            raise SimulatorLost(f"lost at episode {self._episode} step {self._steps}")
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._episode, self._steps = int(options["arena_index"]), 0
+        self.episodes_run.append(self._episode)
+        self._lose_if_due()
+        return super().reset(seed=seed, options=options)
+
+    def step_wait(self):
+        self._steps += 1
+        self._lose_if_due()
+        return super().step_wait()
+
+    def available(self) -> bool:
+        if self._unavailable:
+            self._unavailable -= 1
+            return False
+        return True
+
+    def reconnect(self) -> None:
+        self.reconnects += 1
+
+
+class Steps(NoHooks):
+    def __init__(self) -> None:
+        self.steps: list[StepRecord] = []
+        self.broken: list[tuple[str, int, int]] = []
+
+    def on_step(self, record: StepRecord) -> None:
+        self.steps.append(record)
+
+    def on_episode_broken(self, mode: str, episode: int, robot: int) -> None:
+        self.broken.append((mode, episode, robot))
+
+
+@pytest.fixture(autouse=True)
+def no_pauses(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(trainer, "RECONNECT_FIRST_PAUSE_SEC", 0.0)
+
+
+def train(out: Path, envs: list[DirectEnv], episodes: int = EPISODES, hooks: NoHooks | None = None,
+          should_stop: Any = lambda: False) -> Runner:
+    runner = Runner(envs, RunConfig(episodes=episodes, episodes_per_part=PER_PART, max_steps=MAX_STEPS,
+                                    output_dir=out), tiny(), hooks=hooks or NoHooks(), log=lambda _line: None,
+                    should_stop=should_stop)
+    try:
+        runner.execute()
+    finally:
+        for env in envs:
+            env.close()
+    return runner
+
+
+def weights(runner: Runner) -> dict[str, torch.Tensor]:
+    return {k: v.clone() for k, v in runner.learner.online.state_dict().items()}
+
+
+def same_weights(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_two_robots_run_the_same_episodes_twice_and_learn_from_every_step(tmp_path: Path) -> None:
+    hooks = Steps()
+    first = train(tmp_path / "a", [DirectEnv(), DirectEnv()], hooks=hooks)
+    second = train(tmp_path / "b", [DirectEnv(), DirectEnv()])
+    assert comparable(first.records) == comparable(second.records)
+    assert same_weights(weights(first), weights(second))
+    assert [r.episode for r in first.records] == list(range(EPISODES))
+    # Rounds of two, cut at the end of each part of three: episodes 0,1 | 2 | 3,4 | 5.
+    assert [r.robot for r in first.records] == [0, 1, 0, 0, 1, 0]
+    assert {s.robot for s in hooks.steps} == {0, 1}
+    # One replay, one learner: every env step of both robots went in, the preset's ratio per step.
+    assert first.learner.env_steps == sum(r.steps for r in first.records) == len(hooks.steps)
+    assert (tmp_path / "a" / "episodes.csv").read_text().splitlines()[0].endswith(",robot")
+
+
+def test_a_greedy_evaluation_is_the_same_with_one_robot_or_three(tmp_path: Path) -> None:
+    trained = train(tmp_path / "run", [DirectEnv()], episodes=2)
+
+    def evaluate(robots: int, out: Path) -> list[EpisodeRecord]:
+        envs = [DirectEnv() for _ in range(robots)]
+        run = RunConfig(mode="eval", eval_episodes=5, max_steps=MAX_STEPS, output_dir=out,
+                        checkpoint=trained.run.output_dir / CHECKPOINT_NAME)
+        try:
+            return Runner(envs, run, tiny(), log=lambda _line: None).execute()
+        finally:
+            for env in envs:
+                env.close()
+
+    three = evaluate(3, tmp_path / "three")
+    assert comparable(three, with_robot=False) == comparable(evaluate(1, tmp_path / "one"), with_robot=False)
+    assert {r.robot for r in three} == {0, 1, 2}
+
+
+def test_two_robots_resume_exactly_after_a_stop(tmp_path: Path) -> None:
+    clean = train(tmp_path / "clean", [DirectEnv(), DirectEnv()])
+    done: list[int] = []
+
+    class Count(NoHooks):
+        def on_episode_end(self, record: EpisodeRecord) -> None:
+            done.append(record.episode)
+
+    first = train(tmp_path / "run", [DirectEnv(), DirectEnv()], hooks=Count(), should_stop=lambda: len(done) >= 3)
+    assert not first.complete and load_checkpoint(tmp_path / "run" / CHECKPOINT_NAME)["next_episode"] == 3
+    resumed = train(tmp_path / "run", [DirectEnv(), DirectEnv()])
+    assert comparable(resumed.records) == comparable(clean.records)
+    assert same_weights(weights(resumed), weights(clean))
+
+
+def test_a_lost_robot_s_round_runs_again_on_the_other_and_the_robot_is_used_again(tmp_path: Path) -> None:
+    hooks, lines = Steps(), []
+    lossy = LosingEnv([(4, 5)], unavailable_for=2)  # robot 1 is lost 5 steps into episode 5 (round 4-5)
+    envs = [DirectEnv(), lossy]
+    runner = Runner(envs, RunConfig(episodes=9, episodes_per_part=PER_PART, max_steps=MAX_STEPS, output_dir=tmp_path),
+                    tiny(), hooks=hooks, log=lines.append)
+    runner.execute()
+    for env in envs:
+        env.close()
+    assert [r.episode for r in runner.records] == list(range(9)) and runner.complete
+    # Rounds 0-1 | 2 | 3-4 | 5 | 6-7 | 8: both episodes of the broken round ran again, on robot 0
+    # alone while robot 1 did not answer; robot 1 was used again once it did.
+    assert hooks.broken == [("train", 3, 0), ("train", 4, 1)]
+    assert [r.robot for r in runner.records] == [0, 1, 0, 0, 0, 0, 0, 1, 0]
+    assert lossy.reconnects == 1 and lossy.episodes_run == [1, 4, 7]
+    assert runner.faults["interruptions"] == [{"mode": "train", "episode": 3, "reason": "lost at episode 4 step 5",
+                                               "lost_s": runner.faults["interruptions"][0]["lost_s"],
+                                               "robots_lost": [1]}]
+    assert any("robot 1 (1) lost: lost at episode 4 step 5" in line and "1 other robot(s)" in line for line in lines)
+    assert any("robot 1 (1) back after" in line for line in lines)
+    assert runner.learner.env_steps == sum(r.steps for r in runner.records)
