@@ -3,8 +3,9 @@
 For each N it starts ``sar_launch.py --robots N`` in random mode (collection alone) and in train
 mode with a preset (collection and learning, the preset's update ratio per env step), and reads
 env steps per second from the run's CSV log as it grows: from the end of the first round (after
-start-up) to the last episode. Prints steps/s, the ratio to N = 1 and the scaling efficiency
-steps/s(N) / (N x steps/s(1)), and the same per core of this machine.
+start-up) to the last episode. Mode ``inprocess``: the same random collection without ROS, N
+``ProcessEnv`` worlds (a process each) behind the same Runner. Prints steps/s, the ratio to N = 1
+and the scaling efficiency steps/s(N) / (N x steps/s(1)), and the same per core of this machine.
 
     .venv/bin/python benchmarks/bench_robots.py [--robots 1 2 3] [--episodes 24] [--max-steps 100]
                                                 [--preset strong] [--modes random train]
@@ -68,13 +69,41 @@ def measure(mode: str, robots: int, episodes: int, max_steps: int, preset: str, 
     return (steps - first[1]) / (last[0] - first[0])
 
 
+def measure_in_process(robots: int, episodes: int, max_steps: int, out: Path) -> float:
+    """Random collection on N ProcessEnvs: env steps per second after the first round."""
+    from sar_agent.presets import make_config
+    from sar_agent.process_env import ProcessEnv
+    from sar_agent.trainer import NoHooks, RunConfig, Runner
+
+    marks: list[tuple[float, int]] = []
+
+    class Clock(NoHooks):
+        def on_episode_end(self, record: object) -> None:
+            marks.append((time.monotonic(), runner.next_episode))
+
+    envs = [ProcessEnv() for _ in range(robots)]
+    try:
+        run = RunConfig(mode="random", eval_episodes=episodes, max_steps=max_steps, output_dir=out,
+                        episodes_per_part=episodes)
+        runner = Runner(envs, run, make_config("paper"), hooks=Clock(), log=lambda _line: None)
+        runner.execute()
+    finally:
+        for env in envs:
+            env.close()
+    steps = {r.episode: r.steps for r in runner.records}
+    first = next(i for i, (_, done) in enumerate(marks) if done >= robots)
+    counted = sum(steps[e] for e in range(marks[first][1], episodes))
+    return counted / (marks[-1][0] - marks[first][0])
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robots", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--episodes", type=int, default=24, help="per run, over all robots")
     parser.add_argument("--max-steps", type=int, default=100, help="episode step limit")
     parser.add_argument("--preset", default="strong")
-    parser.add_argument("--modes", nargs="+", default=["random", "train"], choices=["random", "train"])
+    parser.add_argument("--modes", nargs="+", default=["random", "train", "inprocess"],
+                        choices=["random", "train", "inprocess"])
     parser.add_argument("--polling", action="store_true", help="keep the nodes' polling waits (default: block)")
     args = parser.parse_args()
     cores = os.cpu_count() or 1
@@ -85,7 +114,8 @@ def main() -> int:
             base = None
             for robots in args.robots:
                 out = Path(folder) / f"{mode}_{robots}"
-                rate = measure(mode, robots, args.episodes, args.max_steps, args.preset, out, args.polling)
+                rate = (measure_in_process(robots, args.episodes, args.max_steps, out) if mode == "inprocess" else
+                        measure(mode, robots, args.episodes, args.max_steps, args.preset, out, args.polling))
                 base = base or (rate if robots == 1 else None)
                 ratio = f"{rate / base:5.2f}x N=1, efficiency {rate / (robots * base):4.2f}" if base else ""
                 print(f"{mode:6s} N={robots}: {rate:7.1f} env steps/s ({rate / cores:6.1f} per core) {ratio}",

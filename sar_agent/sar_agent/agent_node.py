@@ -12,6 +12,7 @@ from __future__ import annotations
 import sys
 import threading
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,7 @@ from sar_agent.atomic import WriteError
 from sar_agent.bag import RecordPolicy
 from sar_agent.presets import PRESETS, learner_config
 from sar_agent.profiles import PROFILE_KEYS, ROBOT_PROFILES, SIM_TIME_PROFILES, profile
-from sar_agent.recording import CONTINUE, STOP, EpisodeRecorder, RecordingFailed
+from sar_agent.recording import AGENT_TOPICS, CONTINUE, STOP, EpisodeRecorder, RecordingFailed
 from sar_agent.ros_env import COMMAND_TYPES, GraphConflict, RosEnv, RosEnvConfig, publish, recorded_topics
 from sar_agent.tables import summarize, table1, table1_cells, table2_cells, text
 from sar_agent.task import TaskConfig
@@ -183,7 +184,7 @@ class AgentNode(Node):
         # relative name resolves there, as for one robot), one env and one bag each.
         self.robot_nodes: list[Node] = [self._robot_node(ns) for ns in self.robot_namespaces] or [self]
         self.recorders = [EpisodeRecorder(self._robot_bag_folder(ns), self.record_policy,
-                                          recorded_topics(self.env_config), node.resolve_topic_name,
+                                          recorded_topics(self.env_config), self._bag_names(node),
                                           log_error=self.get_logger().error)
                           for node, ns in zip(self.robot_nodes, self.robot_namespaces or [""])]
         self.envs = [RosEnv(node, self.env_config, TaskConfig(reach_distance=self.reach_distance),
@@ -194,6 +195,7 @@ class AgentNode(Node):
                                    "this node's clock stands still with use_sim_time; each robot's time is its own "
                                    "observation stamps")
         self.episodes_done: Counter[str] = Counter()
+        self._episode_messages: dict[tuple[str, int], DiagnosticArray] = {}  # finished, until checkpointed
         self.create_timer(STATUS_PERIOD_SEC, self.publish_status)
         if self.robot_profile in SIM_TIME_PROFILES - {"sar_sim"} and not self.get_parameter("use_sim_time").value:
             self.get_logger().warn(f"robot_profile {self.robot_profile} runs on the simulator's /clock: start the "
@@ -212,6 +214,11 @@ class AgentNode(Node):
         # Not the process's command line (its -p and -r are this node's); the clock setting is shared.
         return Node(names.AGENT_NODE_NAME, namespace=namespace, context=self.context, use_global_arguments=False,
                     parameter_overrides=[self.get_parameter("use_sim_time")])
+
+    def _bag_names(self, robot_node: Node) -> Callable[[str], str]:
+        """Topic names as they are on the graph: the robot's in its namespace, agent/* as this node publishes them."""
+        return lambda name: (self.resolve_topic_name(name) if name in AGENT_TOPICS
+                             else robot_node.resolve_topic_name(name))
 
     def _robot_bag_folder(self, namespace: str) -> Path:
         return self.bag_folder / namespace.strip("/") if namespace else self.bag_folder
@@ -304,7 +311,9 @@ class AgentNode(Node):
         """A robot's namespace in agent/* records ('' for the single robot in the node's namespace)."""
         return self.robot_namespaces[robot] if self.robot_namespaces else ""
 
-    def on_episode_end(self, record: EpisodeRecord) -> None:
+    def on_episode_finished(self, record: EpisodeRecord) -> None:
+        """The episode's record goes into its bag file, which closes: before its robot starts the
+        next episode (several robots), and before the checkpoint."""
         values = {"mode": record.mode, "part": record.part, "episode": record.episode, "steps": record.steps,
                   "success": int(record.success), "return": f"{record.episode_return:.6f}",
                   "epsilon": f"{record.epsilon:.4f}", "loss": f"{record.loss:.6f}",
@@ -313,11 +322,16 @@ class AgentNode(Node):
                   "shift": record.shift, "robot": self._robot_label(record.robot)}
         stamp_ns = self.envs[record.robot].stamp_ns  # the episode's last observation
         msg = _status(names.EPISODE_STATUS_NAME, names.EPISODE_KEYS, values, stamp_ns)
-        publish(self._episode_pub, msg, self.context)  # the context may be shut down from outside
-        recorder = self.recorders[record.robot]
-        if recorder.recording(record.mode, record.episode):  # not if the robot ran another since (a lost robot)
-            recorder.record(names.TOPIC_AGENT_EPISODE, msg, stamp_ns)
-            recorder.end_episode()
+        self._episode_messages[(record.mode, record.episode)] = msg
+        self.recorders[record.robot].record(names.TOPIC_AGENT_EPISODE, msg, stamp_ns)
+        self.recorders[record.robot].end_episode()
+        self._check_recording()
+
+    def on_episode_end(self, record: EpisodeRecord) -> None:
+        """agent/episode, once the checkpoint holds the episode."""
+        msg = self._episode_messages.pop((record.mode, record.episode), None)
+        if msg is not None:
+            publish(self._episode_pub, msg, self.context)  # the context may be shut down from outside
         self.episodes_done[record.mode] += 1
         self._check_recording()
 

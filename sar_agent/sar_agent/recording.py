@@ -110,16 +110,13 @@ class EpisodeRecorder:
             self._guarded(lambda writer: writer.end_file())  # finished, closed, listed in metadata.yaml
             self._episode = None
 
-    def recording(self, mode: str, episode: int) -> bool:
-        """Whether (mode, episode) is the episode whose file is open."""
-        with self._lock:
-            return self._episode == episode and self._mode == mode
-
     def discard_episode(self, mode: str | None = None, episode: int | None = None) -> None:
         """The episode broke off and runs again: its file is dropped (never listed, deleted). With
-        ``mode`` and ``episode``: only if that is the episode under way (one that finished stays)."""
+        ``mode`` and ``episode``, that episode's, under way or finished (several robots: a round
+        that broke off runs again whole, the episodes it had finished too)."""
         with self._lock:
             if episode is not None and (self._episode != episode or self._mode != mode):
+                self._guarded(lambda writer: writer.remove_file(f"{mode} {episode}"))
                 return
             self._guarded(lambda writer: writer.discard_file())
             self._episode = None

@@ -193,6 +193,9 @@ class RunHooks(Protocol):
     def on_run_start(self, mode: str, first_episode: int) -> None: ...  # after resuming (0: a fresh run)
     def on_episode_start(self, mode: str, episode: int, robot: int) -> None: ...  # before the env resets
     def on_step(self, record: StepRecord) -> None: ...
+    # The episode just ended (its robot may start the next one at once); before the checkpoint.
+    def on_episode_finished(self, record: EpisodeRecord) -> None: ...
+    # After the checkpoint that holds it (of its round).
     def on_episode_end(self, record: EpisodeRecord) -> None: ...
     # The world of one robot was lost: each episode its round had begun (on ``robot``) runs again.
     def on_episode_broken(self, mode: str, episode: int, robot: int) -> None: ...
@@ -209,6 +212,9 @@ class NoHooks:
         pass
 
     def on_step(self, record: StepRecord) -> None:
+        pass
+
+    def on_episode_finished(self, record: EpisodeRecord) -> None:
         pass
 
     def on_episode_end(self, record: EpisodeRecord) -> None:
@@ -416,7 +422,7 @@ class Runner:
         self.envs: list[Any] = list(self.env) if isinstance(self.env, (list, tuple)) else [self.env]
         if not self.envs:
             raise ValueError("a run needs at least one env")
-        self._robot_names = [str(getattr(env, "robot_name", index)) for index, env in enumerate(self.envs)]
+        self._robot_names = [str(getattr(env, "robot_name", "") or index) for index, env in enumerate(self.envs)]
         self._down: dict[int, _Outage] = {}  # robots whose world was lost, by index
         self.files = RunFiles(self.run)
         self.selection = ModelSelection(self.dqn, self.run)
@@ -681,6 +687,7 @@ class Runner:
                     if not self._step_episode(active[robot], training):
                         continue
                     finished.append(self._end_episode(active.pop(robot), training, part))
+                    getattr(self.hooks, "on_episode_finished", lambda _record: None)(finished[-1])
                     if queue:
                         begun.append((queue[0], robot))
                         active[robot] = self._begin_episode(robot, queue.popleft(), mode, arena_seed, step_limit)

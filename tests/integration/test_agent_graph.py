@@ -592,6 +592,17 @@ def console_scripts(package: str) -> dict[str, str]:
     return {ep.name: ep.value for ep in entry_points if ep.group == "console_scripts"}
 
 
+def launch_value(value: str, args: dict[str, str]) -> str:
+    """A <param> value as ros2 launch makes it: $(var ...) substituted, then $(eval '...') evaluated."""
+    for var in re.findall(r"\$\(var (\w+)\)", value):
+        assert var in args, f"$(var {var}) is not a declared <arg>"
+        value = value.replace(f"$(var {var})", args[var])
+    evaluated = re.fullmatch(r"\$\(eval '(.*)'\)", value)
+    if evaluated:
+        value = str(eval(evaluated.group(1)))  # noqa: S307 - the project's own launch file
+    return value or "''"
+
+
 def test_launch_xml_names_real_executables_and_declared_parameters(tmp_path: Path,
                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)  # what sourcing a ROS install would set
@@ -617,13 +628,18 @@ def test_launch_xml_names_real_executables_and_declared_parameters(tmp_path: Pat
             if param.get("from") is not None:
                 files[name] = share_path(param.get("from"))
                 continue
-            value = param.get("value")
-            for var in re.findall(r"\$\(var (\w+)\)", value):
-                assert var in args, f"$(var {var}) is not a declared <arg>"
-                value = value.replace(f"$(var {var})", args[var])
-            overrides[name][param.get("name")] = value
+            overrides[name][param.get("name")] = launch_value(param.get("value"), args)
         assert name in files, f"node {name} loads no parameter file"
     assert set(overrides[names.SIM_NODE_NAME]) == set()
+    # --robots: one simulator per namespace in a group, each with the file and without /clock.
+    groups = root.findall("group")
+    assert [g.find("push_ros_namespace").get("namespace") for g in groups] == [f"robot{k}" for k in range(4)]
+    for group in groups:
+        sim = group.find("node")
+        assert (sim.get("pkg"), sim.get("exec"), sim.get("name")) == ("sar_sim", "sim_node", names.SIM_NODE_NAME)
+        assert [(p.get("name"), p.get("value")) for p in sim.findall("param")][1:] == [("publish_clock", "false")]
+    assert launch_value(next(p.get("value") for p in nodes[names.AGENT_NODE_NAME].findall("param")
+                             if p.get("name") == "robots"), {**args, "robots": "3"}) == "/robot0,/robot1,/robot2"
 
     yamls = {}
     for name, path in files.items():

@@ -17,6 +17,8 @@ from pathlib import Path
 import pytest
 import torch
 from procs import children
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
 
 from sar_agent.checkpoint import load_checkpoint
 
@@ -27,11 +29,12 @@ LAUNCHER = ROOT / "launch_scripts" / "sar_launch.py"
 RUN = ("-p", "episodes_per_part:=4", "-p", "max_steps:=30", "-p", "learning_starts:=20", "-p", "preset:=strong",
        "-p", "observation_timeout:=2.0", "-p", "service_timeout:=6.0", "-p", "record:=off")
 WALL_TIME_COLUMNS = {"steps_per_second", "wall_time"}
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
-def launch(out: Path, episodes: int) -> subprocess.Popen:
+def launch(out: Path, episodes: int, *params: str) -> subprocess.Popen:
     args = [sys.executable, str(LAUNCHER), "train", "--robots", "2", "--output-dir", str(out), "--respawn-delay", "1",
-            "-p", f"episodes:={episodes}", *RUN]
+            "-p", f"episodes:={episodes}", *RUN, *params]
     log = (out.parent / f"{out.name}.log").open("w")
     return subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, cwd=out.parent)
 
@@ -69,7 +72,8 @@ def test_two_simulators_one_agent_run_the_same_episodes_twice(tmp_path: Path) ->
 def test_a_killed_simulator_costs_its_round_and_comes_back(tmp_path: Path) -> None:
     out = tmp_path / "run"
     out.mkdir()
-    process = launch(out, 16)
+    bag = tmp_path / "bag"
+    process = launch(out, 16, "-p", "record:=all", "-p", f"bag_dir:={bag}")
     killed = False
     deadline = time.monotonic() + 240
     while process.poll() is None and time.monotonic() < deadline and not killed:
@@ -90,3 +94,15 @@ def test_a_killed_simulator_costs_its_round_and_comes_back(tmp_path: Path) -> No
     assert interruptions and all(entry["robots_lost"] for entry in interruptions)
     robots_after = {row["robot"] for row in rows(out)[-4:]}
     assert "1" in robots_after  # robot 1 ran episodes again
+    # One bag per robot; together they hold each episode once: those of the broken round (finished
+    # or not) were taken back and recorded where they ran again.
+    recorded = []
+    for robot in ("robot0", "robot1"):
+        with Reader(bag / robot) as reader:
+            for connection, _, raw in reader.messages():
+                if connection.topic == "/agent/episode":
+                    message = TYPESTORE.deserialize_cdr(raw, connection.msgtype)
+                    values = {kv.key: kv.value for kv in message.status[0].values}
+                    recorded.append((int(values["episode"]), values["robot"], robot))
+    assert sorted(e for e, _, _ in recorded) == list(range(16))
+    assert all(f"/{folder}" == namespace for _, namespace, folder in recorded)

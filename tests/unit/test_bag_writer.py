@@ -173,3 +173,25 @@ def test_errors_and_append(tmp_path: Path) -> None:
     assert info["duration"]["nanoseconds"] == 11
     with Reader(folder) as reader:
         assert sum(1 for _ in reader.messages()) == 3
+
+
+def test_a_finished_file_taken_back_is_unlisted_deleted_and_uncounted(tmp_path: Path) -> None:
+    folder = tmp_path / "bag"
+    odom = serialize_message(bagtools.odometry(0, 0, 0, 1))
+    with BagWriter(WriterConfig(fsync=False)) as bag:
+        bag.open(folder)
+        bag.add_topic(names.TOPIC_ODOM, "nav_msgs/msg/Odometry")
+        for label, stamps in (("train 3", (1, 2)), ("train 4", (3,))):
+            bag.begin_file(label)
+            for stamp in stamps:
+                bag.write("odom", odom, stamp)
+            bag.end_file()
+        assert bag.remove_file("train 3") and not bag.remove_file("train 9")
+        bag.begin_file("train 3")  # the episode recorded again
+        bag.write("odom", odom, 5)
+    info = yaml.safe_load((folder / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["relative_file_paths"] == ["bag_1.mcap", "bag_2.mcap"]
+    assert sorted(p.name for p in folder.glob("*.mcap")) == ["bag_1.mcap", "bag_2.mcap"]
+    assert info["topics_with_message_count"][0]["message_count"] == 2 == info["message_count"]
+    with Reader(folder) as reader:
+        assert [timestamp for _, timestamp, _ in reader.messages()] == [3, 5]

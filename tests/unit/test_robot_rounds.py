@@ -7,6 +7,8 @@ and a greedy evaluation gives the same episodes whichever robot runs them.
 from __future__ import annotations
 
 import math
+import os
+import signal
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +18,7 @@ import torch
 import sar_agent.trainer as trainer
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.envs import DirectEnv, SimulatorLost
+from sar_agent.process_env import ProcessEnv
 from sar_agent.trainer import CHECKPOINT_NAME, EpisodeRecord, NoHooks, RunConfig, Runner, StepRecord
 
 from configs import config_named
@@ -182,3 +185,33 @@ def test_a_lost_robot_s_round_runs_again_on_the_other_and_the_robot_is_used_agai
     assert any("robot 1 (1) lost: lost at episode 4 step 5" in line and "1 other robot(s)" in line for line in lines)
     assert any("robot 1 (1) back after" in line for line in lines)
     assert runner.learner.env_steps == sum(r.steps for r in runner.records)
+
+
+def test_worlds_in_processes_of_their_own_give_the_same_run_as_in_process(tmp_path: Path) -> None:
+    in_process = train(tmp_path / "direct", [DirectEnv(), DirectEnv()], episodes=3)
+    in_processes = train(tmp_path / "processes", [ProcessEnv(), ProcessEnv()], episodes=3)
+    assert comparable(in_processes.records) == comparable(in_process.records)
+    assert same_weights(weights(in_processes), weights(in_process))
+
+
+def test_a_killed_world_process_is_a_lost_robot_and_a_new_one_takes_its_place(tmp_path: Path) -> None:
+    envs, lines = [ProcessEnv(), ProcessEnv()], []
+    killed: list[int] = []
+
+    class KillOnce(NoHooks):
+        def on_step(self, record: StepRecord) -> None:
+            if record.episode == 2 and record.step == 3 and not killed:
+                killed.append(envs[1].pid)
+                os.kill(envs[1].pid, signal.SIGKILL)
+
+    runner = Runner(envs, RunConfig(episodes=EPISODES, episodes_per_part=PER_PART, max_steps=MAX_STEPS,
+                                    output_dir=tmp_path), tiny(), hooks=KillOnce(), log=lines.append)
+    try:
+        runner.execute()
+    finally:
+        for env in envs:
+            env.close()
+    assert runner.complete and [r.episode for r in runner.records] == list(range(EPISODES))
+    assert killed and envs[1].pid != killed[0]
+    assert any("robot 1 (1) lost: the world's process" in line for line in lines), lines
+    assert runner.faults["interruptions"][0]["robots_lost"] == [1]

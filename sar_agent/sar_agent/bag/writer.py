@@ -351,6 +351,21 @@ class BagWriter:
             path.unlink(missing_ok=True)
             self._next_index -= 1  # the name is free again
 
+    def remove_file(self, label: str) -> bool:
+        """Take back the last finished file labelled ``label`` (an episode that will be recorded
+        again): unlisted first (metadata.yaml rewritten), then deleted. False if there is none."""
+        folder = self._require_folder()
+        found = next((f for f in reversed(self._files) if f.label == label), None)
+        if found is None:
+            return False
+        self._files.remove(found)
+        for name, count in found.topics.items():
+            self._topics[name].count -= count
+            self._finished[name] = self._finished.get(name, 0) - count
+        self._write_metadata()
+        (folder / found.path).unlink(missing_ok=True)
+        return True
+
     def abandon(self) -> None:
         """After a failed write (a full disk): let go of the open file as it is, writing nothing more."""
         sink, self._sink, self._mcap, self._current, self._folder = self._sink, None, None, None, None
