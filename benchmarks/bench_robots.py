@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -39,9 +40,14 @@ def steps_in(log: Path) -> tuple[int, int]:
     return len(rows), sum(int(row["steps"]) for row in rows if row.get("steps"))
 
 
+CPU_BUSY: list[float] = []  # cores kept busy by the last ROS run (all its processes' CPU s per wall s)
+
+
 def measure(mode: str, robots: int, episodes: int, max_steps: int, preset: str, out: Path,
             polling: bool) -> float:
     """Env steps per second over the run after its first round."""
+    used = resource.getrusage(resource.RUSAGE_CHILDREN)
+    started = time.monotonic()
     count = "episodes" if mode == "train" else "eval_episodes"
     args = [sys.executable, str(ROOT / "launch_scripts" / "sar_launch.py"), mode, "--robots", str(robots),
             "--output-dir", str(out), "--max-restarts", "0", "-p", f"{count}:={episodes}",
@@ -63,6 +69,9 @@ def measure(mode: str, robots: int, episodes: int, max_steps: int, preset: str, 
             time.sleep(0.05)
         if process.returncode != 0:
             raise SystemExit(f"{mode} with {robots} robots failed (code {process.returncode}); see {out}.log")
+    now = resource.getrusage(resource.RUSAGE_CHILDREN)  # the launcher waited for its nodes: they count
+    cpu = (now.ru_utime + now.ru_stime) - (used.ru_utime + used.ru_stime)
+    CPU_BUSY[:] = [cpu / (time.monotonic() - started)]
     done, steps = steps_in(log)
     if first is None or steps == first[1]:
         raise SystemExit(f"{mode} with {robots} robots: too few episodes to measure (raise --episodes)")
@@ -118,7 +127,8 @@ def main() -> int:
                         measure(mode, robots, args.episodes, args.max_steps, args.preset, out, args.polling))
                 base = base or (rate if robots == 1 else None)
                 ratio = f"{rate / base:5.2f}x N=1, efficiency {rate / (robots * base):4.2f}" if base else ""
-                print(f"{mode:6s} N={robots}: {rate:7.1f} env steps/s ({rate / cores:6.1f} per core) {ratio}",
+                busy = f", {CPU_BUSY[0]:.2f} cores busy" if mode != "inprocess" and CPU_BUSY else ""
+                print(f"{mode:6s} N={robots}: {rate:7.1f} env steps/s ({rate / cores:6.1f} per core) {ratio}{busy}",
                       flush=True)
     return 0
 
