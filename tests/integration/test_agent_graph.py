@@ -31,6 +31,7 @@ import yaml
 from geometry_msgs.msg import PoseStamped, Twist
 from gymnasium.utils.env_checker import check_env
 from nav_msgs.msg import Odometry
+from procs import alive, children
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -131,23 +132,6 @@ def launch(mode: str, output_dir: Path, *params: str, log: Path, timeout: float 
 def csv_rows(path: Path) -> list[dict[str, str]]:
     with path.open() as handle:
         return list(csv.DictReader(handle))
-
-
-def children_of(pid: int) -> list[int]:
-    found = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        with contextlib.suppress(OSError, ValueError, IndexError):
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-            if int(fields[1]) == pid:
-                found.append(int(stat.parent.name))
-    return found
-
-
-def alive(pid: int) -> bool:
-    with contextlib.suppress(OSError):
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        return state != "Z"
-    return False
 
 
 # --- (1) RosEnv on a real sim_node ---------------------------------------------------------------
@@ -486,7 +470,7 @@ def test_launcher_forwards_sigint_and_leaves_a_loadable_checkpoint(tmp_path: Pat
     reader.start()
     try:
         assert first_episode.wait(120), "no episode line:\n" + "\n".join(lines[-40:])
-        nodes = children_of(process.pid)
+        nodes = children(process.pid)
         assert len(nodes) == 2, nodes
         process.send_signal(signal.SIGINT)
         returncode = process.wait(timeout=30)

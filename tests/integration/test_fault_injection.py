@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 import torch
 import yaml
+from procs import children
 
 from sar_agent.checkpoint import load_checkpoint
 
@@ -45,16 +46,6 @@ def episodes_done(out: Path) -> int:
     with contextlib.suppress(OSError):
         return max(0, len((out / "episodes.csv").read_text().splitlines()) - 1)
     return 0
-
-
-def child_named(parent: int, name: str) -> int | None:
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        with contextlib.suppress(OSError, ValueError, IndexError):
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-            cmdline = (stat.parent / "cmdline").read_bytes().split(b"\0")
-            if int(fields[1]) == parent and any(part.endswith(name.encode()) for part in cmdline):
-                return int(stat.parent.name)
-    return None
 
 
 def finish(process: subprocess.Popen, timeout: float) -> int:
@@ -109,7 +100,7 @@ def test_killed_simulator_twice_and_agent_once_change_nothing(undisturbed: tuple
         due = [after for after in KILLS if after not in killed and episodes_done(faulty) >= after]
         if due:
             time.sleep(0.5)  # into the next episode
-            pid = child_named(process.pid, KILLS[due[0]])
+            pid = next(iter(children(process.pid, KILLS[due[0]])), None)
             if pid is not None:
                 os.kill(pid, signal.SIGKILL)
                 killed.append(due[0])

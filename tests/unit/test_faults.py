@@ -12,11 +12,12 @@ from typing import Any
 import numpy as np
 import pytest
 import torch
+from worlds import LosingEnv
 
 import sar_agent.trainer as trainer
 from sar_agent.atomic import WriteError, explain
 from sar_agent.checkpoint import load_checkpoint
-from sar_agent.envs import DirectEnv, SimulatorLost
+from sar_agent.envs import DirectEnv
 from sar_agent.trainer import CHECKPOINT_NAME, EpisodeRecord, NoHooks, RunConfig, Runner
 
 from configs import config_named
@@ -35,34 +36,6 @@ def tiny(preset: str, **overrides: Any):
 def comparable(records: list[EpisodeRecord]) -> list[tuple]:
     return [tuple("nan" if isinstance(v, float) and math.isnan(v) else v for v in
                   (getattr(r, name) for name in COMPARED)) for r in records]
-
-
-class LosingEnv(DirectEnv):
-    """DirectEnv whose world is lost once at each (episode, step) of ``lose_at`` (step 0: the reset)."""
-
-    def __init__(self, lose_at: list[tuple[int, int]] = ()) -> None:
-        super().__init__()
-        self.lose_at = list(lose_at)
-        self.reconnects = 0
-        self._episode, self._steps = -1, 0
-
-    def _lose_if_due(self) -> None:
-        if (self._episode, self._steps) in self.lose_at:
-            self.lose_at.remove((self._episode, self._steps))
-            raise SimulatorLost(f"lost at episode {self._episode} step {self._steps}")
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        self._episode, self._steps = int(options["arena_index"]), 0
-        self._lose_if_due()
-        return super().reset(seed=seed, options=options)
-
-    def step_wait(self):
-        self._steps += 1
-        self._lose_if_due()
-        return super().step_wait()
-
-    def reconnect(self) -> None:
-        self.reconnects += 1
 
 
 class Broken(NoHooks):

@@ -14,10 +14,11 @@ from typing import Any
 
 import pytest
 import torch
+from worlds import LosingEnv
 
 import sar_agent.trainer as trainer
 from sar_agent.checkpoint import load_checkpoint
-from sar_agent.envs import DirectEnv, SimulatorLost
+from sar_agent.envs import DirectEnv
 from sar_agent.process_env import ProcessEnv
 from sar_agent.trainer import CHECKPOINT_NAME, EpisodeRecord, NoHooks, RunConfig, Runner, StepRecord
 
@@ -37,45 +38,6 @@ def comparable(records: list[EpisodeRecord], with_robot: bool = True) -> list[tu
     names = COMPARED + (("robot",) if with_robot else ())
     return [tuple("nan" if isinstance(v, float) and math.isnan(v) else v for v in
                   (getattr(r, name) for name in names)) for r in records]
-
-
-class LosingEnv(DirectEnv):
-    """DirectEnv whose world is lost once at each (episode, step) of ``lose_at`` (step 0: the reset)."""
-
-    def __init__(self, lose_at: list[tuple[int, int]] = (), unavailable_for: int = 0) -> None:
-        super().__init__()
-        self.lose_at = list(lose_at)
-        self.unavailable_for = unavailable_for  # answers "not available" this many times after a loss
-        self._unavailable = 0
-        self.reconnects = 0
-        self.episodes_run: list[int] = []
-        self._episode, self._steps = -1, 0
-
-    def _lose_if_due(self) -> None:
-        if (self._episode, self._steps) in self.lose_at:
-            self.lose_at.remove((self._episode, self._steps))
-            self._unavailable = self.unavailable_for
-            raise SimulatorLost(f"lost at episode {self._episode} step {self._steps}")
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        self._episode, self._steps = int(options["arena_index"]), 0
-        self.episodes_run.append(self._episode)
-        self._lose_if_due()
-        return super().reset(seed=seed, options=options)
-
-    def step_wait(self):
-        self._steps += 1
-        self._lose_if_due()
-        return super().step_wait()
-
-    def available(self) -> bool:
-        if self._unavailable:
-            self._unavailable -= 1
-            return False
-        return True
-
-    def reconnect(self) -> None:
-        self.reconnects += 1
 
 
 class Steps(NoHooks):
