@@ -320,7 +320,8 @@ class RunFiles:
         return self.run.output_dir / f"{self.log_stem}_progress.json"
 
     def save(self, learner: DQNLearner, records: list[EpisodeRecord], next_episode: int,
-             selection: ModelSelection, faults: dict[str, list[Any]], replay_changed: bool = True) -> None:
+             selection: ModelSelection, faults: dict[str, list[Any]], replay_changed: bool = True,
+             elapsed_s: float = 0.0) -> None:
         """The checkpoint, after the replay journal: a crash in between leaves a journal segment the
         checkpoint does not reference, which restore ignores. ``replay_changed=False`` after a
         validation, which stores nothing."""
@@ -330,7 +331,7 @@ class RunFiles:
             "learner": learner.state_dict(include_replay_storage=False),
             "records": [asdict(r) for r in records], "next_episode": next_episode,
             "validation_records": [asdict(r) for r in selection.records],
-            "validations": selection.validations, "faults": faults})
+            "validations": selection.validations, "faults": faults, "elapsed_s": elapsed_s})
 
     def save_progress(self, state: dict[str, Any]) -> None:
         write_text_atomically(self.progress, json.dumps(state))
@@ -429,6 +430,7 @@ class Runner:
         self.learner = DQNLearner(self.dqn) if self.run.mode != RANDOM else None
         self._random_actions = np.random.default_rng(np.random.SeedSequence([self.run.seed, 7]))
         self.next_episode = 0
+        self.elapsed_s = 0.0  # wall s of the rounds done (what a run took; several robots run episodes at once)
 
     @property
     def validations(self) -> list[dict[str, float]]:
@@ -473,6 +475,7 @@ class Runner:
         self.selection.validations = list(payload.get("validations", []))
         self.next_episode = int(payload["next_episode"])
         self.faults = {**self.faults, **payload.get("faults", {})}
+        self.elapsed_s = float(payload.get("elapsed_s", 0.0))
 
     def _resume_evaluation(self) -> None:
         """eval / random started again by the same launch (a restarted agent): on from where it stopped."""
@@ -482,6 +485,7 @@ class Runner:
         self.records = [EpisodeRecord.from_dict(row) for row in progress["records"]]
         self.next_episode = len(self.records)
         self.faults = progress["faults"]
+        self.elapsed_s = float(progress.get("elapsed_s", 0.0))
         self._set_generators(progress["generators"])
         self.log(f"resumed {self.log_stem} at episode {self.next_episode} ({self.files.progress.name})")
 
@@ -492,9 +496,11 @@ class Runner:
         total, started = self.run.episode_count, time.perf_counter()
         done_at_start = self.next_episode
         while not self.should_stop() and self._validate_if_due() and self.next_episode < total:
+            round_started = time.perf_counter()
             records = self._whole_round(self._next_round(), self.run.mode, self.run.arena_seed, self.run.step_limit)
             if records is None:
                 break
+            self.elapsed_s += time.perf_counter() - round_started
             self.records.extend(records)
             self.next_episode += len(records)
             self._persist()
@@ -504,7 +510,8 @@ class Runner:
                 self.hooks.on_episode_end(record)
                 self.log(format_episode(record, total, eta, len(self.envs)))
         if self.complete:
-            self.write_summary(sum(r.wall_time for r in self.records))
+            # One robot: the episodes' wall times, as always; several: the rounds', as the run took them.
+            self.write_summary(sum(r.wall_time for r in self.records) if len(self.envs) == 1 else self.elapsed_s)
         return self.records
 
     @property
@@ -811,17 +818,19 @@ class Runner:
     def _persist(self, replay_changed: bool = True) -> None:
         if self.run.mode == TRAIN:
             self.files.save(self.learner, self.records, self.next_episode, self.selection, self.faults,
-                            replay_changed)
+                            replay_changed, self.elapsed_s)
         elif self.run.launch_id:
             self.files.save_progress({"launch_id": self.run.launch_id, "records": [asdict(r) for r in self.records],
-                                      "faults": self.faults, "generators": self._generators()})
+                                      "faults": self.faults, "generators": self._generators(),
+                                      "elapsed_s": self.elapsed_s})
         self.files.write_log(self.records)
 
     def write_summary(self, wall_time: float) -> dict[str, Any]:
         """The run's tables as JSON next to its CSV log (what README tables are made from)."""
         summary = {"mode": self.run.mode, "preset": self.learner.cfg.preset if self.learner else "random",
                    "arena_seed": self.run.arena_seed, "step_limit": self.run.step_limit, "shift": self.run.shift,
-                   "wall_time_s": wall_time, "table2": summarize(self.records), "faults": self.faults}
+                   "wall_time_s": wall_time, "robots": len(self.envs), "table2": summarize(self.records),
+                   "faults": self.faults}
         if self.run.mode == TRAIN:
             summary["table1"] = table1(self.records, self.run.episodes_per_part)
             if self.validations:

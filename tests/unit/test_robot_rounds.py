@@ -6,6 +6,7 @@ and a greedy evaluation gives the same episodes whichever robot runs them.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -91,6 +92,9 @@ def test_two_robots_run_the_same_episodes_twice_and_learn_from_every_step(tmp_pa
     # One replay, one learner: every env step of both robots went in, the preset's ratio per step.
     assert first.learner.env_steps == sum(r.steps for r in first.records) == len(hooks.steps)
     assert (tmp_path / "a" / "episodes.csv").read_text().splitlines()[0].endswith(",robot")
+    # The run's wall time is the rounds', less than its episodes' (two ran at once) added up.
+    summary = json.loads((tmp_path / "a" / "episodes_summary.json").read_text())
+    assert summary["robots"] == 2 and 0 < summary["wall_time_s"] < sum(r.wall_time for r in first.records)
 
 
 def test_a_greedy_evaluation_is_the_same_with_one_robot_or_three(tmp_path: Path) -> None:
