@@ -5,6 +5,9 @@
     .venv/bin/python launch_scripts/results_table.py --shifts runs/strong runs/strong_dr ...   # the shift suite
     .venv/bin/python launch_scripts/results_table.py --runs runs/strong ...   # every evaluation of every run
 
+Peers' evaluations in a run folder (benchmarks/peers.py: peer_sb3_dqn_eval_40_summary.json) get
+rows of their own beside the configuration's.
+
 A configuration is a run folder's name without its `_seedN` suffix (runs/strong_seed1 is `strong`,
 seed 1). The headline table gives, per configuration, the default seed's greedy evaluation on the
 40 held-out arenas, the mean over its seeds (40 arenas) and the pooled rate over the 100, and the
@@ -100,6 +103,16 @@ def headline(runs: list[Run]) -> list[str]:
             wall = f"{default.wall_seconds / 60:.1f} min" if default.wall_seconds else "-"
             body.append([f"sar `{name}`", rate(table["success_rate"]), number(table["average_steps"]), mean, steps,
                          str(seeds), pooled(members, "eval_100"), wall])
+        # Peers (benchmarks/peers.py): an off-the-shelf learner at this configuration's env steps.
+        for peer in sorted({stem.removeprefix("peer_").removesuffix("_eval_40") for r in members
+                            for stem in r.evaluations if stem.startswith("peer_") and stem.endswith("_eval_40")}):
+            stem = f"peer_{peer}_eval_40"
+            peer_default = next((r for r in members if stem in r.evaluations), None)
+            table = peer_default.evaluations[stem] if peer_default is default else None
+            mean, steps, seeds = mean_over_seeds(members, stem)
+            body.append([f"peer `{peer}` at `{name}`'s env steps", rate(table["success_rate"]) if table else "-",
+                         number(table["average_steps"]) if table else "-", mean, steps, str(seeds),
+                         pooled(members, f"peer_{peer}_eval_100"), "-"])
         if random_row is None and "random_40" in default.evaluations:
             table = default.evaluations["random_40"]
             random_row = ["sar random agent", rate(table["success_rate"]), number(table["average_steps"]), "-", "-",

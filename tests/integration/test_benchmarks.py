@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -55,3 +56,15 @@ def test_bench_robots_prints_steps_per_second_and_scaling_for_one_and_two_robots
                          "--modes", "random")
     assert re.search(rf"random N=1: +{FIGURE} env steps/s", text), text
     assert re.search(rf"random N=2: +{FIGURE} env steps/s .* {FIGURE}x N=1, efficiency {FIGURE}", text), text
+
+
+def test_peers_trains_sb3_dqn_on_the_run_s_budget_and_writes_summaries_beside_it(tmp_path: Path) -> None:
+    run = tmp_path / "strong"
+    run.mkdir()
+    (run / "episodes.csv").write_text("mode,part,episode,steps\ntrain,0,0,120\ntrain,0,1,80\n")
+    text = run_benchmark("peers.py", str(run), "--eval", "2", "--learning-starts", "50")
+    assert "peer sb3_dqn: 200 env steps (the run took 200), seed 0" in text
+    assert re.search(r"greedy on 2 held-out arenas: success \d+ %, average steps \d+\.\d\d", text), text
+    summary = json.loads((run / "peer_sb3_dqn_eval_2_summary.json").read_text())
+    assert summary["env_steps"] == 200 and summary["table2"]["episodes"] == 2 and summary["arena_seed"] == 1_000_000
+    assert (run / "peer_sb3_dqn.zip").is_file() and len((run / "peer_sb3_dqn_eval_2.csv").read_text().splitlines()) == 3

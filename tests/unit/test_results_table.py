@@ -55,3 +55,14 @@ def test_rates_show_the_decimal_they_take(tmp_path: Path) -> None:
     write_eval(tmp_path / "paper", "eval_40", 40, 17 / 40, 257.625)
     lines = results_table.run_rows([results_table.Run.read(tmp_path / "paper")])
     assert lines[2] == "| `paper` | eval_40 | 40 | 42.5 % | 257.62 | 30 |"
+
+
+def test_a_peer_s_evaluations_get_a_row_beside_the_configuration(tmp_path: Path) -> None:
+    write_eval(tmp_path / "strong", "eval_40", 40, 0.8, 125.0)
+    write_eval(tmp_path / "strong", "peer_sb3_dqn_eval_40", 40, 0.775, 172.4)
+    write_eval(tmp_path / "strong", "peer_sb3_dqn_eval_100", 100, 0.82, 150.0)
+    write_eval(tmp_path / "strong_seed1", "eval_40", 40, 0.7, 160.0)
+    write_eval(tmp_path / "strong_seed1", "peer_sb3_dqn_eval_40", 40, 0.725, 180.0)
+    lines = results_table.headline([results_table.Run.read(tmp_path / n) for n in ("strong", "strong_seed1")])
+    assert lines[4] == ("| peer `sb3_dqn` at `strong`'s env steps | 77.5 % | 172.40 | 75 % | 176.20 | 2 | "
+                        "82/100 = 82 % (SE 3.8) | - |")
