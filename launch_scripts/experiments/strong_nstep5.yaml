@@ -32,3 +32,4 @@ learner:
   validation_episodes: 0
   validation_from_part: 1
   randomization: ''
+  aux_weight: 0.0

@@ -32,3 +32,4 @@ learner:
   validation_episodes: 20
   validation_from_part: 4
   randomization: ''
+  aux_weight: 0.0

@@ -32,6 +32,7 @@ from torch import nn
 
 from sar_agent.checkpoint import generator_state, set_generator_state
 from sar_agent.replay import ReplayBatch, ReplayBuffer, ReplayJournal
+from sar_agent.task import AUX_TARGET_NAMES
 from sar_sim.randomization import RANDOMIZATIONS
 
 STATE_FORMAT_VERSION = 1
@@ -114,6 +115,13 @@ class DQNConfig:
     # simulator is set up with: nothing by default). Not seen by the network; kept here so a
     # checkpoint says what it was trained on and a resumed run keeps it.
     randomization: str = ""
+    # Weight of an auxiliary loss (0 = off): a third head on the encoder predicts, from the image
+    # alone, where the victim is (task.victim_targets: bearing, distance, in the view cone) from the
+    # simulator's ground truth, and its loss is added to the TD loss with this weight. Why: Mirowski
+    # et al. 2017 found such prediction tasks speed up and improve camera-only navigation; the TD
+    # loss alone gives the encoder a weak, noisy signal of where the victim is. Training only: acting
+    # uses the Q-values, so a policy trained with it still drives from the camera alone.
+    aux_weight: float = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -200,6 +208,8 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
     check(cfg.torch_threads >= 1, f"torch_threads must be >= 1, got {cfg.torch_threads}")
     check(cfg.randomization == "" or cfg.randomization in RANDOMIZATIONS,
           f"randomization must be '' or one of {', '.join(RANDOMIZATIONS)}, got {cfg.randomization!r}")
+    check(math.isfinite(cfg.aux_weight) and cfg.aux_weight >= 0,
+          f"aux_weight must be finite and >= 0, got {cfg.aux_weight}")
     check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an int >= 0, got {cfg.seed!r}")
     return problems
 
@@ -243,7 +253,8 @@ def epsilon_at(episode: int, cfg: DQNConfig) -> float:
 class QNetwork(nn.Module):
     """Small CNN ("simpler than Mnih's"): uint8 N,H,W,C images -> N,A Q-values."""
 
-    def __init__(self, image_shape: tuple[int, int, int], num_actions: int, dueling: bool) -> None:
+    def __init__(self, image_shape: tuple[int, int, int], num_actions: int, dueling: bool,
+                 aux_outputs: int = 0) -> None:
         super().__init__()
         height, width, channels = image_shape
         self.image_shape = image_shape
@@ -264,11 +275,24 @@ class QNetwork(nn.Module):
             self.advantage_head = _mlp_head(flat_size, num_actions)
         else:
             self.q_head = _mlp_head(flat_size, num_actions)
+        # Created last, so the Q-network's initial weights do not depend on whether it exists.
+        self.aux_head = _mlp_head(flat_size, aux_outputs) if aux_outputs else None
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return self._q_values(self._features(images))
+
+    def forward_with_aux(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Q-values and the auxiliary head's predictions (raw: the in-view output is a logit)."""
+        if self.aux_head is None:
+            raise RuntimeError("this QNetwork has no auxiliary head")
+        features = self._features(images)
+        return self._q_values(features), self.aux_head(features)
+
+    def _features(self, images: torch.Tensor) -> torch.Tensor:
         # Scale and reorder inside the net so replay and act() can keep compact uint8 NHWC.
-        x = images.permute(0, 3, 1, 2).float() / 255.0
-        features = self.features(x)
+        return self.features(images.permute(0, 3, 1, 2).float() / 255.0)
+
+    def _q_values(self, features: torch.Tensor) -> torch.Tensor:
         if not self.dueling:
             return self.q_head(features)
         advantages = self.advantage_head(features)
@@ -315,6 +339,18 @@ def td_targets(
     return rewards + discounts * next_values
 
 
+def auxiliary_loss(predictions: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    """MSE on the regression targets (bearing cos/sin, distance) plus binary cross-entropy on the
+    last one (in the view cone), over the samples whose ground truth is known (not NaN)."""
+    known = torch.isfinite(targets).all(dim=1)
+    if not bool(known.any()):
+        return predictions.sum() * 0.0  # keeps the graph, adds nothing
+    predictions, targets = predictions[known], targets[known]
+    regression = F.mse_loss(predictions[:, :-1], targets[:, :-1])
+    in_view = F.binary_cross_entropy_with_logits(predictions[:, -1], targets[:, -1])
+    return regression + in_view
+
+
 def random_shift(images: torch.Tensor, pad: int, rng: np.random.Generator) -> torch.Tensor:
     """Each uint8 N,H,W,C image edge-padded by ``pad`` pixels and cropped back to H,W at a random
     offset in [0, 2*pad] per axis (DrQ's random shift); all channels of an image move together."""
@@ -336,6 +372,7 @@ class PendingStep(NamedTuple):
     obs: np.ndarray
     action: int
     reward: float  # already less step_cost and multiplied by reward_scale
+    aux_target: np.ndarray | None = None  # the observation's auxiliary targets (aux_weight > 0)
 
 
 class NStepReturns:
@@ -372,17 +409,19 @@ class NStepReturns:
         discounted_return = sum(step.reward * self.gamma**k for k, step in enumerate(self.pending))
         discount = self.gamma ** len(self.pending) if bootstrap else 0.0
         oldest = self.pending.popleft()
-        self.replay.add(oldest.obs, oldest.action, discounted_return, self.last_next_obs, discount)
+        self.replay.add(oldest.obs, oldest.action, discounted_return, self.last_next_obs, discount, oldest.aux_target)
 
     def state_dict(self) -> dict[str, Any]:
         return {
-            "steps": [{"obs": torch.from_numpy(step.obs.copy()), "action": step.action, "reward": step.reward}
+            "steps": [{"obs": torch.from_numpy(step.obs.copy()), "action": step.action, "reward": step.reward,
+                       **({} if step.aux_target is None else {"aux_target": torch.from_numpy(step.aux_target.copy())})}
                       for step in self.pending],
             "last_next_obs": None if self.last_next_obs is None else torch.from_numpy(self.last_next_obs.copy()),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.pending = deque(PendingStep(step["obs"].numpy().copy(), int(step["action"]), float(step["reward"]))
+        self.pending = deque(PendingStep(step["obs"].numpy().copy(), int(step["action"]), float(step["reward"]),
+                                         step["aux_target"].numpy().copy() if "aux_target" in step else None)
                              for step in state["steps"])
         last = state["last_next_obs"]
         self.last_next_obs = None if last is None else last.numpy().copy()
@@ -423,7 +462,8 @@ class DQNLearner:
         self.cfg = cfg
         torch.set_num_threads(cfg.torch_threads)
         torch.manual_seed(cfg.seed)
-        self.online = QNetwork(cfg.observation_shape, cfg.num_actions, cfg.dueling)
+        self.aux_size = len(AUX_TARGET_NAMES) if cfg.aux_weight > 0 else 0
+        self.online = QNetwork(cfg.observation_shape, cfg.num_actions, cfg.dueling, self.aux_size)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         # The net act() uses: the online net itself, or (async_update) a copy refreshed when an update lands.
@@ -434,7 +474,7 @@ class DQNLearner:
         act_seed, replay_seed, augment_seed = np.random.SeedSequence(cfg.seed).spawn(3)
         self.act_rng = np.random.default_rng(act_seed)
         self.augment_rng = np.random.default_rng(augment_seed)  # draws only in train_step, one update at a time
-        self.replay = ReplayBuffer(cfg.buffer_size, cfg.observation_shape, replay_seed)
+        self.replay = ReplayBuffer(cfg.buffer_size, cfg.observation_shape, replay_seed, self.aux_size)
         self.returns = NStepReturns(cfg.n_step, cfg.gamma, self.replay)
         # Several robots in one run: one n-step stream per robot (robot 0's is ``returns``). Each
         # stream is empty between episodes, which is when checkpoints are written.
@@ -469,17 +509,25 @@ class DQNLearner:
         truncated: bool,
         stalled: bool = False,
         robot: int = 0,
+        aux_target: tuple[float, ...] | None = None,
     ) -> None:
         """Feed one env transition; n-step transitions go to replay when complete. ``stalled``: the
         robot neither moved nor turned in it (task.stalled), which costs ``stall_penalty``;
-        ``robot``: which of several robots stepping at once took it (each has its own n-step stream)."""
+        ``robot``: which of several robots stepping at once took it (each has its own n-step stream);
+        ``aux_target``: task.victim_targets at ``obs`` (used with aux_weight > 0; None: unknown)."""
         self._check_obs(obs, "obs")
         self._check_obs(next_obs, "next_obs")
         if not 0 <= action < self.cfg.num_actions:
             raise ValueError(f"action {action} outside [0, {self.cfg.num_actions})")
         cost = self.cfg.step_cost + (self.cfg.stall_penalty if stalled else 0.0)
         learned_reward = (float(reward) - cost) * self.cfg.reward_scale
-        step = PendingStep(np.array(obs, dtype=np.uint8), int(action), learned_reward)
+        aux = None
+        if self.aux_size:
+            unknown = np.full(self.aux_size, np.nan, np.float32)
+            aux = unknown if aux_target is None else np.asarray(aux_target, np.float32)
+            if aux.shape != (self.aux_size,):
+                raise ValueError(f"aux_target must have {self.aux_size} values {AUX_TARGET_NAMES}, got {aux.shape}")
+        step = PendingStep(np.array(obs, dtype=np.uint8), int(action), learned_reward, aux)
         self._stream(robot).add(step, next_obs, terminated, truncated)
         self.env_steps += 1
         if terminated or truncated:
@@ -550,11 +598,18 @@ class DQNLearner:
             next_q_target = self.target(next_observations)
             next_q_online = self.online(next_observations) if self.cfg.double_q else next_q_target
             targets = td_targets(batch.rewards, batch.discounts, next_q_online, next_q_target, self.cfg.double_q)
-        q_taken = self.online(observations).gather(1, batch.actions.unsqueeze(1)).squeeze(1)
+        if self.aux_size:
+            q_values, aux_predictions = self.online.forward_with_aux(observations)
+        else:
+            q_values = self.online(observations)
+        q_taken = q_values.gather(1, batch.actions.unsqueeze(1)).squeeze(1)
         if self.cfg.loss == "huber":
             loss = F.smooth_l1_loss(q_taken, targets)
         else:
             loss = F.mse_loss(q_taken, targets)
+        if self.aux_size:
+            assert batch.aux_targets is not None
+            loss = loss + self.cfg.aux_weight * auxiliary_loss(aux_predictions, batch.aux_targets)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if self.cfg.max_grad_norm is not None:

@@ -6,6 +6,10 @@ bootstrap value: gamma**k for a k-step transition that may bootstrap, 0.0 when t
 terminated inside it. The TD target is therefore always ``reward + discount * Q(next_obs)``
 and no separate ``terminated`` flag is stored.
 
+With ``aux_size`` > 0 each transition also carries a float32 vector of auxiliary targets for its
+observation (ground truth the network learns to predict beside its Q-values, e.g. where the victim
+is); NaN where the ground truth was unknown. Without, nothing about it is stored or written.
+
 Transitions carry a global index ``g`` (0, 1, 2, ... over the whole run); transition ``g``
 lives in ring slot ``g % capacity``. The journal relies on this to put restored
 transitions back at exactly their original slots.
@@ -36,6 +40,7 @@ class ReplayBatch(NamedTuple):
     rewards: torch.Tensor
     next_observations: torch.Tensor
     discounts: torch.Tensor
+    aux_targets: torch.Tensor | None = None  # N, aux_size float32 (NaN: unknown); None without aux targets
 
 
 @dataclass(frozen=True)
@@ -58,9 +63,14 @@ class JournalSegment:
 class ReplayBuffer:
     """SB3-style ring buffer with separate obs/next_obs arrays (simple, memory is fine)."""
 
-    def __init__(self, capacity: int, obs_shape: tuple[int, int, int], seed: int | np.random.SeedSequence) -> None:
+    def __init__(self, capacity: int, obs_shape: tuple[int, int, int], seed: int | np.random.SeedSequence,
+                 aux_size: int = 0) -> None:
         if capacity < 1:
             raise ValueError(f"replay capacity must be >= 1, got {capacity}")
+        if aux_size < 0:
+            raise ValueError(f"aux_size must be >= 0, got {aux_size}")
+        self.aux_size = int(aux_size)
+        self.storage_fields = _STORAGE_FIELDS + (("aux_targets",) if self.aux_size else ())
         self.capacity = int(capacity)
         self.obs_shape = tuple(int(s) for s in obs_shape)
         self.observations = np.zeros((self.capacity, *self.obs_shape), dtype=np.uint8)
@@ -68,6 +78,7 @@ class ReplayBuffer:
         self.actions = np.zeros(self.capacity, dtype=np.int64)
         self.rewards = np.zeros(self.capacity, dtype=np.float32)
         self.discounts = np.zeros(self.capacity, dtype=np.float32)
+        self.aux_targets = np.full((self.capacity, self.aux_size), np.nan, dtype=np.float32)
         self.pos = 0
         self.full = False
         self.total_added = 0
@@ -83,7 +94,10 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return self.capacity if self.full else self.pos
 
-    def add(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, discount: float) -> None:
+    def add(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, discount: float,
+            aux_target: np.ndarray | None = None) -> None:
+        if self.aux_size:
+            self.aux_targets[self.pos] = np.nan if aux_target is None else aux_target
         self.observations[self.pos] = obs
         self.next_observations[self.pos] = next_obs
         self.actions[self.pos] = action
@@ -104,6 +118,7 @@ class ReplayBuffer:
             rewards=torch.from_numpy(self.rewards[indices]),
             next_observations=torch.from_numpy(self.next_observations[indices]),
             discounts=torch.from_numpy(self.discounts[indices]),
+            aux_targets=torch.from_numpy(self.aux_targets[indices]) if self.aux_size else None,
         )
 
     def live_start_total(self) -> int:
@@ -132,18 +147,23 @@ class ReplayBuffer:
             "retired_segments": [s.to_list() for s in self.retired_segments],
             "rng": generator_state(self.rng),
         }
+        if self.aux_size:  # only then, so states without auxiliary targets stay as they were
+            state["aux_size"] = self.aux_size
         if include_storage:
             # Copies: the state is a snapshot, the live arrays keep changing.
-            state["storage"] = {name: torch.from_numpy(getattr(self, name).copy()) for name in _STORAGE_FIELDS}
+            state["storage"] = {name: torch.from_numpy(getattr(self, name).copy()) for name in self.storage_fields}
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore counters, RNG and (if present) storage; without storage, arrays are zeroed
         and the caller (ReplayJournal.restore) refills them."""
-        if int(state["capacity"]) != self.capacity or tuple(state["obs_shape"]) != self.obs_shape:
+        aux_size = int(state.get("aux_size", 0))  # absent from states that predate auxiliary targets
+        if (int(state["capacity"]) != self.capacity or tuple(state["obs_shape"]) != self.obs_shape
+                or aux_size != self.aux_size):
             raise ValueError(
-                f"replay state is for capacity={state['capacity']} obs_shape={tuple(state['obs_shape'])}, "
-                f"buffer has capacity={self.capacity} obs_shape={self.obs_shape}"
+                f"replay state is for capacity={state['capacity']} obs_shape={tuple(state['obs_shape'])} "
+                f"aux_size={aux_size}, buffer has capacity={self.capacity} obs_shape={self.obs_shape} "
+                f"aux_size={self.aux_size}"
             )
         self.pos = int(state["pos"])
         self.full = bool(state["full"])
@@ -153,10 +173,10 @@ class ReplayBuffer:
         self.retired_segments = [JournalSegment.from_list(s) for s in state["retired_segments"]]
         set_generator_state(self.rng, state["rng"])
         storage = state.get("storage")
-        for name in _STORAGE_FIELDS:
+        for name in self.storage_fields:
             array = getattr(self, name)
             if storage is None:
-                array.fill(0)
+                array.fill(np.nan if name == "aux_targets" else 0)
             else:
                 array[...] = storage[name].numpy()
 
@@ -204,7 +224,7 @@ class ReplayJournal:
         slots = np.arange(start_total, end_total) % buffer.capacity
         write_bytes_atomically(self.segment_path(segment_id), lambda handle: np.savez_compressed(
             handle, start_total=np.int64(start_total), end_total=np.int64(end_total),
-            **{name: getattr(buffer, name)[slots] for name in _STORAGE_FIELDS}))
+            **{name: getattr(buffer, name)[slots] for name in buffer.storage_fields}))
 
     def restore(self, buffer: ReplayBuffer, state: dict[str, Any]) -> None:
         """Rebuild ``buffer`` byte-identically from its small state and the live segments."""
@@ -227,7 +247,7 @@ class ReplayJournal:
             global_indices = np.arange(segment.start_total, segment.end_total)
             still_live = global_indices >= live_start
             slots = global_indices[still_live] % buffer.capacity
-            for name in _STORAGE_FIELDS:
+            for name in buffer.storage_fields:
                 getattr(buffer, name)[slots] = data[name][still_live]
         return int(still_live.sum())
 

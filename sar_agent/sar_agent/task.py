@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sar_msgs_py.epuck import MAX_WHEEL_SPEED, WheelSpeeds
+from sar_msgs_py.epuck import CAMERA_HORIZONTAL_FOV, MAX_WHEEL_SPEED, WheelSpeeds
 
 FULL, HALF, QUARTER = MAX_WHEEL_SPEED, MAX_WHEEL_SPEED / 2.0, MAX_WHEEL_SPEED / 4.0
 
@@ -95,3 +95,24 @@ def stalled(before: tuple[float, float, float], after: tuple[float, float, float
     displacement = math.dist(before[:2], after[:2])
     rotation = abs(math.remainder(after[2] - before[2], math.tau))
     return displacement < criteria.min_displacement and rotation < criteria.min_rotation
+
+
+# Auxiliary targets: ground truth a learner may predict from the image beside its Q-values during
+# training (Mirowski et al. 2017: predicting what the task depends on shapes a camera-only encoder).
+# Where the victim lies from the robot, and whether it is inside the camera's view cone (boxes may
+# still hide it: occlusion is not checked). Deployment never needs them.
+AUX_TARGET_NAMES = ("victim_bearing_cos", "victim_bearing_sin", "victim_distance", "victim_in_view_cone")
+AUX_DISTANCE_SCALE = 2.0  # m, the arena's side: the distance target stays within about [0, 1.5]
+
+
+def victim_targets(pose: tuple[float, float, float] | None, victim_xy: tuple[float, float] | None,
+                   horizontal_fov: float = CAMERA_HORIZONTAL_FOV) -> tuple[float, ...]:
+    """AUX_TARGET_NAMES for a robot pose (x, y, yaw; REP 103: yaw from x, counter-clockwise) and the
+    victim's position; all NaN when either is unknown (a real robot without motion capture)."""
+    if pose is None or victim_xy is None:
+        return (math.nan,) * len(AUX_TARGET_NAMES)
+    x, y, yaw = pose
+    distance = math.dist((x, y), victim_xy)
+    bearing = math.remainder(math.atan2(victim_xy[1] - y, victim_xy[0] - x) - yaw, math.tau)
+    in_view = 1.0 if abs(bearing) <= horizontal_fov / 2.0 else 0.0
+    return math.cos(bearing), math.sin(bearing), distance / AUX_DISTANCE_SCALE, in_view

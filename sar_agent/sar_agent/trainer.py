@@ -31,7 +31,7 @@ from sar_agent.dqn import DQNConfig, DQNLearner, epsilon_at, saved_config
 from sar_agent.envs import SimulatorLost
 from sar_agent.replay import ReplayJournal
 from sar_agent.tables import number, rate, summarize, table1
-from sar_agent.task import stalled
+from sar_agent.task import stalled, victim_targets
 from sar_sim.randomization import SHIFTS
 
 TRAIN, EVAL, RANDOM = "train", "eval", "random"
@@ -161,6 +161,7 @@ class _Transition(NamedTuple):
     record: StepRecord
     stalled: bool  # the robot neither moved nor turned (task.stalled)
     robot: int
+    aux_target: tuple[float, ...] | None  # task.victim_targets at obs, when the learner predicts them
 
 
 @dataclass
@@ -390,6 +391,7 @@ class _Episode:
     q_values: list[float]
     distance: float
     pose: Any
+    victim: Any  # the victim's position at obs, when the env reports it
     started: float  # perf_counter s, after the reset
     steps: int = 0
     episode_return: float = 0.0
@@ -717,7 +719,7 @@ class Runner:
         started = time.perf_counter()
         action, q_values = self._act(obs, epsilon)
         return _Episode(robot, episode, mode, epsilon, arena_seed, options, frames, obs, action, q_values,
-                        float(info.get("distance", math.nan)), info.get("pose"), started)
+                        float(info.get("distance", math.nan)), info.get("pose"), info.get("victim"), started)
 
     def _learn_while_stepping(self, run: _Episode, training: bool) -> None:
         """While the simulator (another process, under ROS) moves the robot: store the previous
@@ -742,8 +744,8 @@ class Runner:
                                  StepRecord(run.mode, run.episode, run.steps, run.action, float(reward), run.epsilon,
                                             run.q_values, run.distance, self._stamp(run.robot, info), run.robot),
                                  run.pose is not None and next_pose is not None and stalled(run.pose, next_pose),
-                                 run.robot)
-        run.pose = next_pose
+                                 run.robot, self._aux_target(run))
+        run.pose, run.victim = next_pose, info.get("victim")
         if terminated or truncated:
             self._finish(transition, training)
             run.success = bool(terminated)
@@ -752,6 +754,12 @@ class Runner:
         run.action, run.q_values = self._act(next_obs, run.epsilon)  # the next command goes out before the bookkeeping
         run.unfinished = transition
         return False
+
+    def _aux_target(self, run: _Episode) -> tuple[float, ...] | None:
+        """Where the victim was at the step's observation, for a learner with an auxiliary head."""
+        if self.learner is None or not self.learner.aux_size:
+            return None
+        return victim_targets(run.pose, run.victim)
 
     def _end_episode(self, run: _Episode, training: bool, part: int | None) -> EpisodeRecord:
         if training:  # a background update (async_update) lands inside its episode, before the checkpoint
@@ -811,7 +819,8 @@ class Runner:
         """Replay (when training) and the step hooks (live state, recorder) for one finished step."""
         if training:
             self.learner.observe(transition.obs, transition.action, transition.reward, transition.next_obs,
-                                 transition.terminated, transition.truncated, transition.stalled, transition.robot)
+                                 transition.terminated, transition.truncated, transition.stalled, transition.robot,
+                                 transition.aux_target)
         self.hooks.on_step(transition.record)
 
     # --- persistence ----------------------------------------------------------------------

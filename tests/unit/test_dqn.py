@@ -17,6 +17,7 @@ from sar_agent.dqn import (
     DQNConfig,
     DQNLearner,
     QNetwork,
+    auxiliary_loss,
     describe_network,
     epsilon_at,
     random_shift,
@@ -25,6 +26,7 @@ from sar_agent.dqn import (
 )
 from sar_agent.presets import make_config
 from sar_agent.replay import ReplayBatch, ReplayJournal
+from sar_agent.task import AUX_TARGET_NAMES
 
 from configs import ALL_NAMES, config_named
 
@@ -215,22 +217,28 @@ def test_without_stall_penalty_a_stall_changes_nothing() -> None:
 
 
 # ---------------------------------------------------------------- learning
-def fixed_batch(size: int = 32, num_actions: int = 5, shape: tuple[int, int, int] = SMALL_SHAPE) -> ReplayBatch:
+def fixed_batch(size: int = 32, num_actions: int = 5, shape: tuple[int, int, int] = SMALL_SHAPE,
+                aux_size: int = 0) -> ReplayBatch:
     rng = np.random.default_rng(0)
-    return ReplayBatch(
+    batch = ReplayBatch(
         observations=torch.from_numpy(rng.integers(0, 256, (size, *shape), dtype=np.uint8)),
         actions=torch.from_numpy(rng.integers(0, num_actions, size)),
         rewards=torch.from_numpy(rng.uniform(-1, 1, size).astype(np.float32)),
         next_observations=torch.from_numpy(rng.integers(0, 256, (size, *shape), dtype=np.uint8)),
         discounts=torch.from_numpy(rng.choice([0.0, 0.99], size).astype(np.float32)),
     )
+    if not aux_size:
+        return batch
+    bearings = rng.uniform(-math.pi, math.pi, size)
+    aux = np.stack([np.cos(bearings), np.sin(bearings), rng.uniform(0, 1.4, size), np.abs(bearings) < 0.42], axis=1)
+    return batch._replace(aux_targets=torch.from_numpy(aux.astype(np.float32)))
 
 
 @pytest.mark.parametrize("preset", ALL_NAMES)
 def test_loss_falls_on_a_fixed_batch(preset: str) -> None:
     # Unshifted, so the batch stays fixed (augmentation has its own tests below).
     learner = DQNLearner(small_config(preset, learning_rate=1e-3, augment_shift=0))
-    batch = fixed_batch(shape=learner.cfg.observation_shape)  # stacked presets see k frames
+    batch = fixed_batch(shape=learner.cfg.observation_shape, aux_size=learner.aux_size)  # stacked: k frames
     losses = [learner.train_step(batch) for _ in range(100)]
     assert losses[-1] < 0.2 * losses[0]
     assert learner.gradient_steps == 100
@@ -252,7 +260,7 @@ def test_td_targets_double_q_hand_case() -> None:
 @pytest.mark.parametrize("preset", ALL_NAMES)
 def test_train_step_loss_matches_hand_computed_target(preset: str) -> None:
     learner = DQNLearner(small_config(preset, augment_shift=0))  # the hand computation sees raw images
-    batch = fixed_batch(8, shape=learner.cfg.observation_shape)
+    batch = fixed_batch(8, shape=learner.cfg.observation_shape, aux_size=learner.aux_size)
     with torch.no_grad():
         learner.sync_target()
         for p in learner.target.parameters():  # make online and target disagree
@@ -267,6 +275,10 @@ def test_train_step_loss_matches_hand_computed_target(preset: str) -> None:
         q_taken = learner.online(batch.observations)[torch.arange(8), batch.actions]
         loss_fn = torch.nn.functional.smooth_l1_loss if learner.cfg.loss == "huber" else torch.nn.functional.mse_loss
         expected = loss_fn(q_taken, targets).item()
+        if learner.aux_size:  # the TD loss plus the weighted auxiliary loss
+            assert batch.aux_targets is not None
+            aux_predictions = learner.online.forward_with_aux(batch.observations)[1]
+            expected += learner.cfg.aux_weight * auxiliary_loss(aux_predictions, batch.aux_targets).item()
     assert learner.train_step(batch) == pytest.approx(expected, rel=1e-6)
 
 
@@ -337,6 +349,14 @@ def episode_plan(episode: int) -> tuple[int, str]:
     return 5 + (episode * 7) % 9, ("terminated", "truncated")[episode % 2]
 
 
+def scripted_aux_target(episode: int, step: int) -> tuple[float, ...] | None:
+    """Ground truth for a scripted step: a victim bearing per (episode, step); unknown every 5th step."""
+    if step % 5 == 4:
+        return None
+    bearing = math.remainder(0.7 * episode + 0.3 * step, math.tau)
+    return math.cos(bearing), math.sin(bearing), 0.1 * step, float(abs(bearing) < 0.42)
+
+
 def run_scripted_episodes(
     learner: DQNLearner, episodes: range, journal: ReplayJournal | None = None
 ) -> list[tuple[int, bytes, float | None]]:
@@ -357,6 +377,7 @@ def run_scripted_episodes(
             learner.observe(
                 obs, action, reward, random_image((episode, step + 1)),
                 terminated=last and ending == "terminated", truncated=last and ending == "truncated",
+                aux_target=scripted_aux_target(episode, step),
             )
             record.append((action, q_values.tobytes(), learner.train_step_if_due()))
         learner.settle()  # as the trainer does at every episode end (async_update)
@@ -376,7 +397,8 @@ def test_same_seed_gives_identical_actions_losses_and_weights() -> None:
     assert other_seed != record_first
 
 
-@pytest.mark.parametrize("preset, use_journal", [("strong", True), ("paper", False), ("strong_augmented", True)])
+@pytest.mark.parametrize("preset, use_journal", [("strong", True), ("paper", False), ("strong_augmented", True),
+                                                 ("strong_aux", True), ("strong_aux", False)])
 def test_resume_from_checkpoint_is_bit_identical(tmp_path: Path, preset: str, use_journal: bool) -> None:
     cfg = small_config(preset)
     total_episodes, stop_after = range(12), 6
@@ -520,3 +542,59 @@ def test_a_checkpoint_loads_by_its_fields_not_by_its_preset_name() -> None:
         DQNLearner(small_config("strong")).load_state_dict(old)
     with pytest.raises(ValueError, match="does not know"):
         saved_config({**old["config"], "rainbow": True})
+
+
+# --- auxiliary head (aux_weight) --------------------------------------------------------------
+def test_aux_head_exists_only_with_aux_weight_and_leaves_the_q_network_as_it_was() -> None:
+    plain, with_aux = DQNLearner(small_config("strong")), DQNLearner(small_config("strong_aux"))
+    assert plain.online.aux_head is None and plain.aux_size == 0 and plain.replay.aux_size == 0
+    assert with_aux.aux_size == with_aux.replay.aux_size == len(AUX_TARGET_NAMES)
+    plain_weights = plain.online.state_dict()
+    aux_weights = with_aux.online.state_dict()
+    assert set(aux_weights) - set(plain_weights) == {name for name in aux_weights if name.startswith("aux_head.")}
+    # Same seed: the Q-network starts from the same weights, with or without the head.
+    assert all(torch.equal(plain_weights[name], aux_weights[name]) for name in plain_weights)
+    obs = random_image(3)
+    assert np.array_equal(plain.act(obs, 0.0)[1], with_aux.act(obs, 0.0)[1])
+    with pytest.raises(RuntimeError, match="no auxiliary head"):
+        plain.online.forward_with_aux(torch.from_numpy(obs)[None])
+
+
+def test_auxiliary_loss_hand_case_and_unknown_ground_truth_is_left_out() -> None:
+    predictions = torch.tensor([[1.0, 0.0, 0.5, 0.0], [0.0, 0.0, 0.0, 2.0], [9.0, 9.0, 9.0, 9.0]])
+    targets = torch.tensor([[1.0, 0.0, 0.5, 1.0], [0.0, 1.0, 0.3, 1.0], [math.nan] * 4])
+    # Known rows 0 and 1: squared errors 0,0,0 and 0,1,0.09 over 6 values; BCE of logits 0 and 2 against 1.
+    expected = (1.0 + 0.09) / 6 + (math.log(2.0) + math.log(1.0 + math.exp(-2.0))) / 2
+    assert float(auxiliary_loss(predictions, targets)) == pytest.approx(expected, rel=1e-6)
+    unknown = torch.full((2, 4), math.nan)
+    assert float(auxiliary_loss(predictions[:2], unknown)) == 0.0
+
+
+def test_aux_head_learns_the_victim_bearing_that_the_image_shows() -> None:
+    """A toy camera: the victim's bearing is where a bright column is; the head learns to read it."""
+    learner = DQNLearner(small_config("strong_aux", learning_rate=1e-3, buffer_size=400, learning_starts=32))
+    rng = np.random.default_rng(0)
+    width = SMALL_SHAPE[1]
+
+    def sample() -> tuple[np.ndarray, tuple[float, ...]]:
+        column = int(rng.integers(0, width))
+        obs = np.zeros(SMALL_SHAPE, np.uint8)
+        obs[:, column] = 255
+        bearing = (width / 2 - column) / width * 0.84  # left of centre: positive (REP 103)
+        return obs, (math.cos(bearing), math.sin(bearing), 0.5, float(abs(bearing) < 0.2))
+
+    for _ in range(400):
+        obs, aux = sample()
+        learner.observe(obs, 0, 0.0, obs, terminated=False, truncated=True, aux_target=aux)
+    held_out = [sample() for _ in range(64)]
+    images = torch.from_numpy(np.stack([obs for obs, _ in held_out]))
+    truth = torch.tensor([aux for _, aux in held_out], dtype=torch.float32)
+
+    def held_out_loss() -> float:
+        with torch.no_grad():
+            return float(auxiliary_loss(learner.online.forward_with_aux(images)[1], truth))
+
+    before = held_out_loss()
+    for _ in range(300):
+        learner.train_step(learner.replay.sample(32))
+    assert held_out_loss() < 0.3 * before

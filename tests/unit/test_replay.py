@@ -40,7 +40,7 @@ def assert_same_storage(a: ReplayBuffer, b: ReplayBuffer) -> None:
 def assert_same_samples(a: ReplayBuffer, b: ReplayBuffer, draws: int = 5) -> None:
     for _ in range(draws):
         for x, y in zip(a.sample(8), b.sample(8)):
-            assert torch.equal(x, y)
+            assert (x is None and y is None) or torch.equal(x, y)
 
 
 def test_ring_wraps_and_overwrites_oldest() -> None:
@@ -194,3 +194,49 @@ def test_flush_refuses_non_increasing_segment_id(tmp_path: Path) -> None:
     fill(buffer, 3, 3)
     with pytest.raises(ValueError, match="increase"):
         journal.flush(buffer, segment_id=4)
+
+
+# --- auxiliary targets ------------------------------------------------------------------------
+AUX_SIZE = 4
+
+
+def aux_of(index: int) -> np.ndarray:
+    return np.array([index, -index, index / 2, index % 2], dtype=np.float32)
+
+
+def test_aux_targets_are_stored_sampled_and_journaled_with_their_transitions(tmp_path: Path) -> None:
+    buffer = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=4, aux_size=AUX_SIZE)
+    journal = ReplayJournal(tmp_path / "replay")
+    index = 0
+    for episode, length in enumerate(EPISODE_LENGTHS):
+        for _ in range(length):
+            # Every third transition has no ground truth: it is stored as NaN.
+            buffer.add(*transition(index), aux_target=None if index % 3 == 0 else aux_of(index))
+            index += 1
+        journal.flush(buffer, segment_id=episode)
+    batch = buffer.sample(64)
+    assert batch.aux_targets is not None and batch.aux_targets.shape == (64, AUX_SIZE)
+    for reward, aux in zip(batch.rewards.tolist(), batch.aux_targets.numpy()):
+        if int(reward) % 3 == 0:
+            assert np.isnan(aux).all()
+        else:
+            np.testing.assert_array_equal(aux, aux_of(int(reward)))
+    state = buffer.state_dict(include_storage=False)
+    assert state["aux_size"] == AUX_SIZE
+    restored = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0, aux_size=AUX_SIZE)
+    ReplayJournal(tmp_path / "replay").restore(restored, state)
+    np.testing.assert_array_equal(restored.aux_targets, buffer.aux_targets)
+    assert_same_storage(buffer, restored)
+    with pytest.raises(ValueError, match="aux_size=4, buffer has .* aux_size=0"):
+        ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0).load_state_dict(buffer.state_dict())
+
+
+def test_a_buffer_without_aux_targets_stores_and_writes_nothing_of_them(tmp_path: Path) -> None:
+    buffer = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0)
+    fill(buffer, 0, 5)
+    assert buffer.sample(4).aux_targets is None
+    state = buffer.state_dict()
+    assert "aux_size" not in state and "aux_targets" not in state["storage"]
+    ReplayJournal(tmp_path).flush(buffer, segment_id=0)
+    with np.load(tmp_path / "segment_000000.npz") as segment:
+        assert "aux_targets" not in segment.files

@@ -6,7 +6,16 @@ import math
 
 import pytest
 
-from sar_agent.task import ACTIONS, EpisodeTracker, StallCriteria, TaskConfig, progress_reward, stalled
+from sar_agent.task import (
+    ACTIONS,
+    AUX_TARGET_NAMES,
+    EpisodeTracker,
+    StallCriteria,
+    TaskConfig,
+    progress_reward,
+    stalled,
+    victim_targets,
+)
 from sar_msgs_py.epuck import MAX_WHEEL_SPEED, wheels_to_twist
 
 VICTIM = (0.0, 0.0)
@@ -199,3 +208,24 @@ def test_stall_thresholds_are_well_under_a_free_step() -> None:
         moved = abs(linear) * CONTROL_PERIOD >= 4 * criteria.min_displacement
         turned = abs(angular) * CONTROL_PERIOD >= 4 * criteria.min_rotation
         assert moved or turned, action.name
+
+
+# --- auxiliary targets: where the victim is, from the robot -----------------------------------
+@pytest.mark.parametrize(("pose", "victim", "expected"), [
+    ((0.0, 0.0, 0.0), (1.0, 0.0), (1.0, 0.0, 0.5, 1.0)),  # straight ahead, 1 m
+    ((0.0, 0.0, 0.0), (0.0, 1.0), (0.0, 1.0, 0.5, 0.0)),  # 90 deg to the left (REP 103: y left)
+    ((0.0, 0.0, math.pi / 2), (0.0, 1.0), (1.0, 0.0, 0.5, 1.0)),  # facing it after a quarter turn
+    ((1.0, 1.0, math.pi), (0.0, 1.0 - math.tan(0.4)), (math.cos(0.4), math.sin(0.4), 1 / math.cos(0.4) / 2, 1.0)),
+    ((1.0, 1.0, math.pi), (0.0, 1.0 - math.tan(0.43)), (math.cos(0.43), math.sin(0.43), 1 / math.cos(0.43) / 2, 0.0)),
+])
+def test_victim_targets_bearing_distance_and_view_cone(pose: tuple[float, float, float],
+                                                       victim: tuple[float, float],
+                                                       expected: tuple[float, ...]) -> None:
+    # The e-puck's horizontal field of view is 0.84 rad: 0.4 rad off the axis is inside, 0.43 outside.
+    assert victim_targets(pose, victim) == pytest.approx(expected, abs=1e-9)
+    assert len(expected) == len(AUX_TARGET_NAMES)
+
+
+def test_victim_targets_are_unknown_without_ground_truth() -> None:
+    assert all(math.isnan(v) for v in victim_targets(None, (0.0, 0.0)))
+    assert all(math.isnan(v) for v in victim_targets((0.0, 0.0, 0.0), None))

@@ -18,6 +18,7 @@ from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import epsilon_at
 from sar_agent.envs import DirectEnv
 from sar_agent.tables import markdown, rate, summarize, table1, table2, table2_cells
+from sar_agent.task import victim_targets
 from sar_agent.trainer import (
     CHECKPOINT_NAME,
     EVAL_SEED_OFFSET,
@@ -374,6 +375,35 @@ def test_runner_charges_the_stall_penalty_on_steps_the_pose_did_not_change(tmp_p
     assert records[0].episode_return == pytest.approx(6 * 0.5)  # logs keep the paper's reward
 
 
+class VictimInInfoEnv(StuckEveryOtherStepEnv):
+    """Reports the victim's position too, as DirectEnv and RosEnv do (ground truth)."""
+
+    VICTIM = (1.0, 0.5)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = super().reset(seed=seed, options=options)
+        return obs, {**info, "victim": self.VICTIM}
+
+    def step_wait(self):
+        obs, reward, terminated, truncated, info = super().step_wait()
+        return obs, reward, terminated, truncated, {**info, "victim": self.VICTIM}
+
+
+def test_runner_stores_where_the_victim_was_at_each_observation_for_an_aux_head(tmp_path: Path) -> None:
+    run = RunConfig(episodes=1, episodes_per_part=PER_PART, max_steps=6, output_dir=tmp_path)
+    runner = Runner(VictimInInfoEnv(), run, tiny_dqn("strong_aux", learning_starts=100), log=lambda _line: None)
+    runner.execute()
+    replay = runner.learner.replay
+    poses = [(0.05 * ((step + 1) // 2), 0.0, 0.0) for step in range(6)]  # the pose at each step's observation
+    expected = np.array([victim_targets(pose, VictimInInfoEnv.VICTIM) for pose in poses], dtype=np.float32)
+    np.testing.assert_array_equal(replay.aux_targets[:len(replay)], expected)
+    plain = Runner(VictimInInfoEnv(), RunConfig(episodes=1, episodes_per_part=PER_PART, max_steps=6,
+                                                output_dir=tmp_path / "plain"),
+                   tiny_dqn("strong", learning_starts=100), log=lambda _line: None)
+    plain.execute()
+    assert plain.learner.replay.aux_size == 0
+
+
 # --- tables ----------------------------------------------------------------------------------
 def record(episode: int, steps: int, success: bool, mode: str = "train", shift: str = "") -> EpisodeRecord:
     return EpisodeRecord(mode, episode // 2, episode, steps, success, 0.0, 1.0, math.nan, 0, episode, 0.0,
@@ -454,3 +484,24 @@ def test_training_episodes_take_the_presets_randomization_and_never_a_shift(tmp_
 def test_a_shift_only_goes_with_evaluation_and_must_exist(mode: str, shift: str) -> None:
     with pytest.raises(ValueError, match="shift must be"):
         RunConfig(mode=mode, shift=shift)
+
+
+def test_aux_probe_script_compares_the_head_with_ground_truth(trained: dict[str, Any], tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture) -> None:
+    """experiments/aux_probe.py: a run trained with an auxiliary head, probed on one held-out arena."""
+    env = DirectEnv()
+    try:
+        Runner(env, train_run(tmp_path, episodes=2), tiny_dqn("strong_aux"), log=lambda _line: None).execute()
+    finally:
+        env.close()
+    script = load_script("experiments/aux_probe")
+    assert script.main([str(tmp_path), "--episodes", "1"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    steps = int(re.fullmatch(rf"{tmp_path}: (\d+) greedy steps in 1 held-out arenas of seed 1000000", lines[0])[1])
+    assert 1 <= steps <= 400
+    assert re.fullmatch(r"bearing error \d+\.\d deg \(the mean bearing always: \d+\.\d deg\)", lines[1])
+    assert re.fullmatch(r"distance error \d\.\d{3} m \(the mean distance always: \d\.\d{3} m\)", lines[2])
+    assert re.fullmatch(r"in the view cone: \d+\.\d% right \(always (yes|no): \d+\.\d%\); victim in the cone at "
+                        r"\d+\.\d% of the steps", lines[3])
+    with pytest.raises(SystemExit, match="no auxiliary head"):
+        script.main([str(trained["out"]), "--episodes", "1"])
