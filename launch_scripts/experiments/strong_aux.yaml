@@ -1,7 +1,7 @@
 # Experiment strong_aux. Reproduce: launch_scripts/paper_protocol.sh strong_aux runs/strong_aux
 tested: strong with an auxiliary head that predicts from the image where the victim is (bearing, distance, in the view cone; aux_weight 1)
-outcome: 'not measured yet'
-measured: 2026-12-16, not measured yet
+outcome: 'no gain: 75 % and 72.5 % (seeds 0, 1; 40 arenas), 77 % and 74 % (100), against strong''s 82.5 % and 70 %, 83 % and 80 %'
+measured: 2026-12-16, aa2fbbc
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
