@@ -273,7 +273,7 @@ class AgentNode(Node):
     # --- hooks: live state for plots and recorders -------------------------------------------
     def on_run_start(self, mode: str, first_episode: int) -> None:
         for recorder in self.recorders:
-            recorder.start(append=first_episode > 0)  # the invocation's first run opens its bag
+            recorder.start(first_episode > 0, mode, first_episode)  # the invocation's first run opens its bag
         self._check_recording()
 
     def on_episode_start(self, mode: str, episode: int, robot: int = 0) -> None:

@@ -43,6 +43,12 @@ class RecordingFailed(OSError):
 CONTINUE, STOP = "continue", "stop"  # what a failed bag write does to the run: recording stops, or the run too
 
 
+def _episode_of(label: str, mode: str) -> int:
+    """The episode of a file label "<mode> <episode>" (EpisodeRecorder.begin_episode); -1 for another mode."""
+    label_mode, _, episode = label.partition(" ")
+    return int(episode) if label_mode == mode and episode.isdigit() else -1
+
+
 class EpisodeRecorder:
     """``topics``: role (sar's topic name, what ``record`` is called with) -> (topic name, type name,
     offered QoS), so a robot's own topics (``/camera/image_color``, TwistStamped) are recorded as
@@ -70,8 +76,10 @@ class EpisodeRecorder:
         self._topics = {**topics, **AGENT_TOPICS}
         self._names = {role: resolve(name) for role, (name, _, _) in self._topics.items()}
 
-    def start(self, append: bool) -> None:
-        """Opens the bag (once): ``append`` for a run that resumed, else afresh."""
+    def start(self, append: bool, mode: str = "", first_episode: int = 0) -> None:
+        """Opens the bag (once): ``append`` for a run that resumed at ``first_episode`` of ``mode``,
+        else afresh. Resumed, the files of that mode's episodes from ``first_episode`` on at the
+        bag's end are taken back: they run again (written before a crash, after the checkpoint)."""
         with self._lock:
             if self.policy.mode == "off" or self._writer is not None or self.failure:
                 return
@@ -85,6 +93,8 @@ class EpisodeRecorder:
                 for role, (_, type_name, profile) in self._topics.items():
                     writer.add_topic(self._names[role], type_name, qos_spec(profile))
                 self._writer = writer
+                if append and mode:
+                    writer.remove_trailing(lambda label: _episode_of(label, mode) >= first_episode)
             except OSError as error:
                 self._fail(error, self.folder / "metadata.yaml")
 

@@ -195,3 +195,20 @@ def test_a_finished_file_taken_back_is_unlisted_deleted_and_uncounted(tmp_path: 
     assert info["topics_with_message_count"][0]["message_count"] == 2 == info["message_count"]
     with Reader(folder) as reader:
         assert [timestamp for _, timestamp, _ in reader.messages()] == [3, 5]
+
+
+def test_trailing_files_recorded_again_are_taken_back_up_to_the_first_kept(tmp_path: Path) -> None:
+    odom = serialize_message(bagtools.odometry(0, 0, 0, 1))
+    with BagWriter(WriterConfig(fsync=False)) as bag:
+        bag.open(tmp_path / "bag")
+        bag.add_topic(names.TOPIC_ODOM, "nav_msgs/msg/Odometry")
+        for stamp, label in enumerate(("train 5", "validate 0", "train 6", "train 7"), start=1):
+            bag.begin_file(label)
+            bag.write("odom", odom, stamp)
+            bag.end_file()
+        again = {"train 5", "train 6", "train 7"}
+        assert bag.remove_trailing(lambda label: label in again) == ["train 7", "train 6"]
+        assert bag.remove_trailing(lambda label: label in again) == []  # "validate 0" stops it
+    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["relative_file_paths"] == ["bag_0.mcap", "bag_1.mcap"]
+    assert sorted(p.name for p in (tmp_path / "bag").glob("*.mcap")) == ["bag_0.mcap", "bag_1.mcap"]

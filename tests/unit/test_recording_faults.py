@@ -101,3 +101,27 @@ def test_a_fresh_run_moves_an_earlier_bag_aside_and_a_resumed_one_appends(tmp_pa
     previous = folder.with_name("bag.previous")
     assert listed(previous) == ["bag_0.mcap", "bag_1.mcap"] and count_messages(previous) == 10
     assert not errors
+
+
+def test_a_run_resumed_before_its_last_episodes_takes_their_files_back(tmp_path: Path) -> None:
+    """Killed after episodes 2 and 3 were recorded but before their checkpoint, a run resumes at
+    episode 2: their files are taken back, and each episode is in the bag once."""
+    folder, errors = tmp_path / "bag", []
+    first = recorder(folder, errors)
+    first.start(append=False)
+    for index in range(4):
+        episode(first, index)
+    first.close()
+    assert len(listed(folder)) == 4
+    resumed = recorder(folder, errors)
+    resumed.start(True, "train", 2)
+    assert listed(folder) == ["bag_0.mcap", "bag_1.mcap"]
+    for index in (2, 3):
+        episode(resumed, index)
+    resumed.close()
+    assert len(listed(folder)) == 4 and count_messages(folder) == 20
+    assert sorted(p.name for p in folder.glob("*.mcap")) == sorted(listed(folder))
+    again = recorder(folder, errors)
+    again.start(True, "train", 4)  # resumed where the bag ends: nothing is taken back
+    again.close()
+    assert len(listed(folder)) == 4 and not errors

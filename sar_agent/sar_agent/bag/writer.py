@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -365,6 +365,18 @@ class BagWriter:
         self._write_metadata()
         (folder / found.path).unlink(missing_ok=True)
         return True
+
+    def remove_trailing(self, recorded_again: Callable[[str], bool]) -> list[str]:
+        """Take back, from the last finished file backwards, every file whose label ``recorded_again``
+        says will be recorded again, up to the first one it does not; returns their labels, last first.
+        A run resumed from a checkpoint redoes the episodes after it: a process killed after an
+        episode's file was finished but before its checkpoint was written leaves such files behind."""
+        removed: list[str] = []
+        while self._files and self._files[-1].label and recorded_again(self._files[-1].label):
+            label = self._files[-1].label
+            self.remove_file(label)
+            removed.append(label)
+        return removed
 
     def abandon(self) -> None:
         """After a failed write (a full disk): let go of the open file as it is, writing nothing more."""
