@@ -426,6 +426,12 @@ def _run(interrupts: InterruptOnce) -> int:
                     break
         except (KeyboardInterrupt, ExternalShutdownException):
             interrupted = True  # Ctrl-C mid-step: still the tables of the episodes done so far
+        except RuntimeError:
+            # A Ctrl-C that lands while pybind11 converts the arguments of an rclpy call comes out
+            # as RuntimeError("Unable to convert call argument ..."), not as KeyboardInterrupt.
+            if not interrupts.requested:
+                raise
+            interrupted = True
         interrupts.disarm()  # nothing below may be cut short by a second Ctrl-C
         stopped = interrupted or len(runners) < len(node.runs) or not runners[-1].complete
         # A context shut down from outside (not by our signal handlers) can no longer publish to
