@@ -13,7 +13,6 @@ steps, each with its know-nothing baseline.
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from pathlib import Path
@@ -24,7 +23,9 @@ import torch
 from sar_agent.envs import DirectEnv
 from sar_agent.presets import make_config
 from sar_agent.task import AUX_DISTANCE_SCALE, TaskConfig, victim_targets
-from sar_agent.trainer import CHECKPOINT_NAME, EVAL_SEED_OFFSET, EVAL_STEP_LIMIT, FrameStack, learner_from_checkpoint
+from sar_agent.trainer import CHECKPOINT_NAME, EVAL_STEP_LIMIT, FrameStack, learner_from_checkpoint
+
+from replays import checkpoint_parser
 
 
 def probe(run: Path, episodes: int, eval_seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -58,11 +59,8 @@ def bearing_error_deg(cos_sin: np.ndarray, truth: np.ndarray) -> float:
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("run", type=Path, help="run folder with checkpoint.pt (trained with aux_weight > 0)")
-    parser.add_argument("--episodes", type=int, default=10)
-    parser.add_argument("--eval-seed", type=int, default=EVAL_SEED_OFFSET)
-    args = parser.parse_args(argv)
+    args = checkpoint_parser(__doc__, episodes=10,
+                             run_help="run folder with checkpoint.pt (trained with aux_weight > 0)").parse_args(argv)
     predicted, truth = probe(args.run, args.episodes, args.eval_seed)
     mean = np.broadcast_to(truth.mean(axis=0), truth.shape)
     in_view = truth[:, 3] > 0.5

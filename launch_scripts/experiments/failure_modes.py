@@ -12,24 +12,18 @@ cmd_vel round trip is a few ulps off and contacts amplify it; README, Limitation
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
 from sar_agent.envs import DirectEnv
 from sar_agent.presets import make_config
-from sar_agent.trainer import CHECKPOINT_NAME, EVAL_SEED_OFFSET, learner_from_checkpoint
+from sar_agent.trainer import CHECKPOINT_NAME, learner_from_checkpoint
 
 from failures import REACHED, count_modes
-from replays import replay_episode
+from replays import checkpoint_parser, replay_episode
 
 
 def main(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("run", type=Path, help="run folder with checkpoint.pt")
-    parser.add_argument("--episodes", type=int, default=40)
-    parser.add_argument("--eval-seed", type=int, default=EVAL_SEED_OFFSET)
-    args = parser.parse_args(argv)
+    args = checkpoint_parser(__doc__, episodes=40).parse_args(argv)
     learner = learner_from_checkpoint(args.run / CHECKPOINT_NAME, make_config("paper"))
     env = DirectEnv()
     modes, total_steps, total_stalled = [], 0, 0

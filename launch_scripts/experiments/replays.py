@@ -7,17 +7,29 @@ decided by chaotic contacts rather than by the weights.
 
 from __future__ import annotations
 
+import argparse
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 from sar_agent.dqn import DQNLearner
 from sar_agent.envs import DirectEnv
 from sar_agent.task import stalled
-from sar_agent.trainer import EVAL_STEP_LIMIT, FrameStack
+from sar_agent.trainer import EVAL_SEED_OFFSET, EVAL_STEP_LIMIT, FrameStack
 from sar_msgs_py.epuck import WheelSpeeds
 
 from failures import REACHED, classify_episode
+
+
+def checkpoint_parser(doc: str | None, episodes: int,
+                      run_help: str = "run folder with checkpoint.pt") -> argparse.ArgumentParser:
+    """The arguments every replay script takes: a run folder, how many held-out arenas, their seed."""
+    parser = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run", type=Path, help=run_help)
+    parser.add_argument("--episodes", type=int, default=episodes)
+    parser.add_argument("--eval-seed", type=int, default=EVAL_SEED_OFFSET)
+    return parser
 
 
 class WheelNoiseEnv(DirectEnv):
