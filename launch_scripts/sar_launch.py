@@ -131,6 +131,12 @@ def supervise(agent: Supervised, sims: list[Supervised], interrupted: Callable[[
     return code
 
 
+def new_launch_id() -> str:
+    """A fresh launch id that ``-p launch_id:=...`` passes as a string: a bare hex string such as
+    ``7824796288e4`` or ``123456789012`` would reach the node as a double or an integer (YAML rules)."""
+    return f"launch-{uuid.uuid4().hex[:12]}"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("mode", choices=["train", "eval", "random"])
@@ -164,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         agent_parameters.setdefault("control_mode", sim_parameters["mode"])
 
     # One id per launch: an evaluation agent restarted under it resumes instead of starting over.
-    agent_parameters.setdefault("launch_id", uuid.uuid4().hex[:12])
+    agent_parameters.setdefault("launch_id", new_launch_id())
     namespaces = [f"/robot{index}" for index in range(args.robots)] if args.robots > 1 else []
     if namespaces:
         sim_parameters.setdefault("publish_clock", "false")
