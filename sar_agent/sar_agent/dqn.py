@@ -521,10 +521,9 @@ class DQNLearner:
             raise ValueError(f"action {action} outside [0, {self.cfg.num_actions})")
         cost = self.cfg.step_cost + (self.cfg.stall_penalty if stalled else 0.0)
         learned_reward = (float(reward) - cost) * self.cfg.reward_scale
-        aux = None
-        if self.aux_size:
-            unknown = np.full(self.aux_size, np.nan, np.float32)
-            aux = unknown if aux_target is None else np.asarray(aux_target, np.float32)
+        aux = None  # unknown: the replay buffer stores NaN for it
+        if self.aux_size and aux_target is not None:
+            aux = np.asarray(aux_target, np.float32)
             if aux.shape != (self.aux_size,):
                 raise ValueError(f"aux_target must have {self.aux_size} values {AUX_TARGET_NAMES}, got {aux.shape}")
         step = PendingStep(np.array(obs, dtype=np.uint8), int(action), learned_reward, aux)
