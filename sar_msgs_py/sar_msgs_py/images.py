@@ -219,11 +219,14 @@ def _area_sums(values: np.ndarray, n_out: int, dtype: type) -> np.ndarray:
     first, rest = np.divmod(np.arange(n_out + 1) * n_in, n_out)
     starts = first.tolist()
     # Whole rows of uint8 add up in uint16 while a bin is at most 257 rows: half the memory traffic.
+    # The rows are widened once, up front: a sum that casts as it goes runs through numpy's small
+    # casting buffers and takes twice as long as widening plus a sum without a cast.
     narrow = values.dtype == np.uint8 and max(np.diff(first)) <= 256
     accumulator = np.uint16 if narrow else dtype
+    widened = flat.astype(accumulator, copy=False)
     whole = np.empty((n_out, flat.shape[1]), dtype=accumulator)
     for k in range(n_out):
-        np.sum(flat[starts[k]:starts[k + 1]], axis=0, dtype=accumulator, out=whole[k])
+        np.sum(widened[starts[k]:starts[k + 1]], axis=0, out=whole[k])
     out = whole.astype(dtype)
     out *= n_out
     cut = rest[:, None].astype(dtype) * flat[np.minimum(first, n_in - 1)]  # the part of each bound's row before it

@@ -98,6 +98,7 @@ class RandomizationConfig:
     pixel_noise: tuple[float, float] = (0.0, 0.0)  # grey levels of noise std, drawn per arena
     latency: tuple[float, float] = (0.0, 0.0)  # s
     wheel_noise: float = 0.0  # relative std per command
+    wall_desaturation: tuple[float, float] = (0.0, 0.0)  # each wall's RGB blended towards its grey by U(low, high)
 
     def __post_init__(self) -> None:
         problems = [
@@ -106,6 +107,7 @@ class RandomizationConfig:
             *_range("blur_sigma", self.blur_sigma, 0.0, 5.0),
             *_range("pixel_noise", self.pixel_noise, 0.0, 64.0),
             *_range("latency", self.latency, 0.0, 5.0),
+            *_range("wall_desaturation", self.wall_desaturation, 0.0, 1.0),
         ]
         for name, value, high in (("light_direction_jitter", self.light_direction_jitter, math.pi),
                                   ("colour_jitter", self.colour_jitter, 1.0),
@@ -137,6 +139,16 @@ RANDOMIZATIONS: Mapping[str, RandomizationConfig] = MappingProxyType({
         light_direction_jitter=math.radians(40.0), ambient_scale=(0.7, 1.3), diffuse_scale=(0.7, 1.3),
         colour_jitter=0.12, render_scales=(1, 2), blur_sigma=(0.0, 0.6), brightness_jitter=12.0,
         contrast_jitter=0.12, pixel_noise=(0.0, 4.0), latency=(0.0, 0.15), wheel_noise=0.05),
+    # `train` widened towards the shift suite, each range still short of its shift: light at
+    # 0.55-1.4 (dim_light: 0.45), noise up to 6 (pixel_noise: 10), latency up to 0.3 s (latency:
+    # 0.5 s), and each wall up to 0.8 of the way to its own grey, so the hue cue fades in some
+    # arenas and the victim itself has to be found (grey_walls: all walls one grey, hue and
+    # brightness cue both gone).
+    "train_wide": RandomizationConfig(
+        light_direction_jitter=math.radians(40.0), ambient_scale=(0.55, 1.4), diffuse_scale=(0.55, 1.4),
+        colour_jitter=0.15, render_scales=(1, 2), blur_sigma=(0.0, 0.6), brightness_jitter=12.0,
+        contrast_jitter=0.12, pixel_noise=(0.0, 6.0), latency=(0.0, 0.3), wheel_noise=0.05,
+        wall_desaturation=(0.0, 0.8)),
 })
 
 
@@ -182,6 +194,14 @@ def _jitter(rgba: RGBA, amount: float, rng: np.random.Generator) -> RGBA:
     return (float(rgb[0]), float(rgb[1]), float(rgb[2]), rgba[3])
 
 
+def _desaturated(rgba: RGBA, amount: float) -> RGBA:
+    """``rgba`` blended by ``amount`` towards the grey of its own luma (Rec. 601 weights)."""
+    rgb = np.asarray(rgba[:3])
+    grey = float(rgb @ (0.299, 0.587, 0.114))
+    out = rgb + amount * (grey - rgb)
+    return (float(out[0]), float(out[1]), float(out[2]), rgba[3])
+
+
 def _rotated_light(direction: tuple[float, float, float], azimuth: float, elevation: float
                    ) -> tuple[float, float, float]:
     x, y, z = direction
@@ -215,13 +235,16 @@ def draw_appearance(config: RandomizationConfig, seed: int, index: int, camera_s
                                for c in (nominal.floor_rgba, nominal.obstacle_rgba, nominal.victim_rgba))
     walls = tuple(_jitter(c, amount, rng) for c in nominal.wall_rgbas)
     scale = int(rng.choice(config.render_scales))
+    blur, noise, latency = (float(rng.uniform(*bounds))
+                            for bounds in (config.blur_sigma, config.pixel_noise, config.latency))
+    # Drawn last, so that adding it left every earlier profile's arenas as they were.
+    walls = tuple(_desaturated(c, float(rng.uniform(*config.wall_desaturation))) for c in walls)
     width, height = camera_size
     return Appearance(
         lighting=lighting, floor_rgba=floor, wall_rgbas=walls, obstacle_rgba=obstacle, victim_rgba=victim,
         render_size=None if scale == 1 else (scale * width, scale * height),
-        blur_sigma=float(rng.uniform(*config.blur_sigma)), brightness_jitter=config.brightness_jitter,
-        contrast_jitter=config.contrast_jitter, pixel_noise=float(rng.uniform(*config.pixel_noise)),
-        latency=float(rng.uniform(*config.latency)), wheel_noise=config.wheel_noise)
+        blur_sigma=blur, brightness_jitter=config.brightness_jitter, contrast_jitter=config.contrast_jitter,
+        pixel_noise=noise, latency=latency, wheel_noise=config.wheel_noise)
 
 
 def randomization_named(name: str) -> RandomizationConfig:

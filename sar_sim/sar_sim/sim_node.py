@@ -115,7 +115,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
           ("contrast_jitter", "each frame scaled about mid-grey by U(1 - x, 1 + x)"),
           ("pixel_noise", "[low, high] grey levels of per-pixel Gaussian noise std, drawn per arena"),
           ("latency", "[low, high] s before a command reaches the wheels, per arena"),
-          ("wheel_noise", "relative std of each wheel's speed, per command"))),
+          ("wheel_noise", "relative std of each wheel's speed, per command"),
+          ("wall_desaturation", "[low, high]: each wall's RGB moved towards its grey by U(low, high), per arena"))),
 )
 
 

@@ -89,6 +89,41 @@ def test_every_shift_lies_outside_the_training_ranges() -> None:
     assert all(max(abs(x - y) for x, y in zip(g[:3], w[:3])) > 0.12 for g, w in zip(grey, NOMINAL.wall_rgbas))
 
 
+WIDE = RANDOMIZATIONS["train_wide"]
+
+
+def _chroma(rgba: tuple[float, ...]) -> float:
+    return max(rgba[:3]) - min(rgba[:3])
+
+
+def test_desaturation_blends_a_wall_towards_its_own_grey() -> None:
+    blue = NOMINAL.wall_rgbas[0]
+    assert draw_appearance(replace(RandomizationConfig(), wall_desaturation=(0.0, 0.0), wheel_noise=0.01),
+                           0, 0, SIZE).wall_rgbas == NOMINAL.wall_rgbas
+    grey = draw_appearance(RandomizationConfig(wall_desaturation=(1.0, 1.0)), 0, 0, SIZE).wall_rgbas[0]
+    luma = 0.299 * blue[0] + 0.587 * blue[1] + 0.114 * blue[2]
+    assert grey[:3] == pytest.approx((luma,) * 3) and grey[3] == blue[3]
+
+
+def test_train_wide_draws_stay_in_its_ranges_short_of_every_shift() -> None:
+    nominal = Lighting()
+    faded = 0
+    for k in range(200):
+        a = draw_appearance(WIDE, 0, k, SIZE)
+        assert 0.55 * nominal.ambient <= a.lighting.ambient <= 1.4 * nominal.ambient
+        assert 0.0 <= a.pixel_noise <= 6.0 and 0.0 <= a.latency <= 0.3
+        faded += any(_chroma(w) < 0.5 * _chroma(n) for w, n in zip(a.wall_rgbas, NOMINAL.wall_rgbas))
+        grey = apply_shift(a, "grey_walls").wall_rgbas
+        # One grey for all four walls is never drawn: the darkest wall stays far from it.
+        assert max(abs(x - y) for g, w in zip(grey, a.wall_rgbas) for x, y in zip(g[:3], w[:3])) > 0.2
+    assert faded > 50  # the hue cue fades in a good share of the arenas
+    dim = apply_shift(NOMINAL, "dim_light").lighting
+    assert dim.ambient < 0.55 * nominal.ambient and dim.diffuse < 0.55 * nominal.diffuse
+    assert apply_shift(NOMINAL, "side_light").lighting.diffuse > 1.4 * nominal.diffuse
+    assert apply_shift(NOMINAL, "pixel_noise").pixel_noise > WIDE.pixel_noise[1]
+    assert apply_shift(NOMINAL, "latency").latency > WIDE.latency[1]
+
+
 def test_a_shift_overrides_only_its_own_fields() -> None:
     drawn = draw_appearance(TRAIN, 1, 2, SIZE)
     shifted = apply_shift(drawn, "pixel_noise")
@@ -102,6 +137,7 @@ def test_a_shift_overrides_only_its_own_fields() -> None:
     ({"ambient_scale": (1.2, 0.8)}, "ambient_scale"), ({"pixel_noise": (0.0, math.nan)}, "pixel_noise"),
     ({"render_scales": ()}, "render_scales"), ({"render_scales": (0,)}, "render_scales"),
     ({"wheel_noise": -0.1}, "wheel_noise"), ({"colour_jitter": 2.0}, "colour_jitter"),
+    ({"wall_desaturation": (0.0, 1.5)}, "wall_desaturation"),
 ])
 def test_nonsense_ranges_are_refused(fields: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
