@@ -90,6 +90,7 @@ class FakeRobot:
         self.node, self.radius, self.separation, self.limit = node, radius, separation, limit
         self.pose, self.camera = PlanarPose(), Camera()
         self.received: list[Received] = []
+        self.info_subscribers: list[int] = []  # camera_info's subscriber count at each command received
         self.agent_status: dict[str, str] = {}  # the last agent/status values heard
         self.agent_status_level = -1
         self.wheels = WheelSpeeds(0.0, 0.0)
@@ -120,6 +121,7 @@ class FakeRobot:
                               float(np.clip(speeds.right, -self.limit, self.limit)))
         with self._lock:
             self.received.append(Received(message, speeds, self.now_ns()))
+            self.info_subscribers.append(self.info_pub.get_subscription_count())
             self.wheels = clipped
 
     def publish_odometry(self, dt: float) -> None:

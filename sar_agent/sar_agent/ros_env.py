@@ -272,7 +272,8 @@ class RosEnv(gym.Env):
                                      callback_group=group)]
         self._waiter = SubscriptionWaiter(node.context, observation_subscriptions)
         node.create_subscription(MarkerArray, names.TOPIC_ARENA_MARKERS, self._on_markers, qos.LATCHED_QOS)
-        node.create_subscription(CameraInfo, cfg.camera_info_topic, self._on_camera_info, qos.SENSOR_QOS)
+        self._camera_info_sub = node.create_subscription(CameraInfo, cfg.camera_info_topic, self._on_camera_info,
+                                                         qos.SENSOR_QOS)
         self._command_pub = node.create_publisher(COMMAND_TYPES[self._command_type], cfg.command_topic,
                                                   qos.COMMAND_QOS)
         self._reset_client = node.create_client(Trigger, names.SERVICE_RESET)
@@ -391,6 +392,9 @@ class RosEnv(gym.Env):
         if self.camera is None:
             self.counters["rejected_camera_info"] += 1
             return
+        # Read once: a robot sends camera_info with every frame, and taking each one would wake the
+        # background executor and deserialize a message per step and robot for nothing.
+        self.node.destroy_subscription(self._camera_info_sub)
         for line in self.camera.warnings():
             self.node.get_logger().warn(line)
 

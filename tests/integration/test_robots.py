@@ -115,6 +115,8 @@ def test_the_agent_drives_an_epuck2_over_its_driver_topics(tmp_path: Path) -> No
     assert "rejected" not in log and "dropped" not in log
     # camera_info says 640x480 with fx 940.8: 2 atan(320 / 940.8) = 0.656 rad, narrower than the trained 0.84.
     assert "camera horizontal field of view is 0.656 rad" in log and "0.840 rad" in log
+    # camera_info is read once: the agent's subscription is gone by its last commands.
+    assert robot.info_subscribers[-1] == 0, robot.info_subscribers
     topics = bag_topics(tmp_path / "bag")
     assert topics["/image_raw"].type_name == "sensor_msgs/msg/Image"
     assert topics["/cmd_vel"].type_name == "geometry_msgs/msg/Twist"
