@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from sar_agent.dqn import DQNConfig
+from sar_agent.dqn import ENCODERS, DQNConfig
 from sar_agent.presets import PRESETS, load_experiment, make_config
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "launch_scripts" / "experiments"
@@ -17,3 +17,9 @@ def config_named(name: str, **overrides: Any) -> DQNConfig:
     if name in PRESETS:
         return make_config(name, **overrides)
     return load_experiment(name, EXPERIMENTS).config(**overrides)
+
+
+def image_shape_for(name: str, shape: tuple[int, int, int]) -> tuple[int, int, int]:
+    """``shape``, or the smallest square image the named config's encoder takes if ``shape`` is smaller."""
+    side = ENCODERS[config_named(name).encoder]
+    return shape if side <= min(shape[:2]) else (side, side, shape[2])

@@ -33,3 +33,4 @@ learner:
   validation_from_part: 1
   randomization: ''
   aux_weight: 0.0
+  encoder: small

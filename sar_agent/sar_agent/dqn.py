@@ -20,9 +20,10 @@ import copy
 import dataclasses
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any, Literal, NamedTuple
 
 import numpy as np
@@ -39,6 +40,8 @@ STATE_FORMAT_VERSION = 1
 
 # QNetwork's valid convolutions (5/2, 3/2, 3/1) need at least 17 pixels per side.
 MIN_IMAGE_SIDE = 17
+# The encoders QNetwork can take, and the smallest image side each one's valid convolutions allow.
+ENCODERS: Mapping[str, int] = MappingProxyType({"small": MIN_IMAGE_SIDE, "nature": 36})
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -122,6 +125,11 @@ class DQNConfig:
     # loss alone gives the encoder a weak, noisy signal of where the victim is. Training only: acting
     # uses the Q-values, so a policy trained with it still drives from the camera alone.
     aux_weight: float = 0.0
+    # The convolutional encoder: "small" (the paper's "simpler than Mnih's" CNN, 16/32/32 channels
+    # and a 128-unit head) or "nature" (Mnih et al. 2015's 32/64/64 channels with 8/4/3 kernels and
+    # a 512-unit layer: the NatureCNN of Stable-Baselines3's CnnPolicy; images of 36 px or more).
+    # Why: SB3's DQN with this encoder matched `strong` without any of its other changes.
+    encoder: str = "small"
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -161,9 +169,10 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
     )
     if not problems:
         height, width, channels = shape
+        side = ENCODERS.get(cfg.encoder, MIN_IMAGE_SIDE)
         check(
-            min(height, width) >= MIN_IMAGE_SIDE and channels >= 1,
-            f"image_shape {shape} too small: QNetwork needs H, W >= {MIN_IMAGE_SIDE} and C >= 1",
+            min(height, width) >= side and channels >= 1,
+            f"image_shape {shape} too small: QNetwork's {cfg.encoder} encoder needs H, W >= {side} and C >= 1",
         )
     check(cfg.num_actions >= 1, f"num_actions must be >= 1, got {cfg.num_actions}")
     check(0.0 <= cfg.gamma <= 1.0, f"gamma must be in [0, 1], got {cfg.gamma}")
@@ -210,6 +219,7 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
           f"randomization must be '' or one of {', '.join(RANDOMIZATIONS)}, got {cfg.randomization!r}")
     check(math.isfinite(cfg.aux_weight) and cfg.aux_weight >= 0,
           f"aux_weight must be finite and >= 0, got {cfg.aux_weight}")
+    check(cfg.encoder in ENCODERS, f"encoder must be one of {', '.join(ENCODERS)}, got {cfg.encoder!r}")
     check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an int >= 0, got {cfg.seed!r}")
     return problems
 
@@ -254,20 +264,12 @@ class QNetwork(nn.Module):
     """Small CNN ("simpler than Mnih's"): uint8 N,H,W,C images -> N,A Q-values."""
 
     def __init__(self, image_shape: tuple[int, int, int], num_actions: int, dueling: bool,
-                 aux_outputs: int = 0) -> None:
+                 aux_outputs: int = 0, encoder: str = "small") -> None:
         super().__init__()
         height, width, channels = image_shape
         self.image_shape = image_shape
         self.dueling = dueling
-        self.features = nn.Sequential(
-            nn.Conv2d(channels, 16, kernel_size=5, stride=2),
-            nn.ReLU(),
-            nn.Conv2d(16, 32, kernel_size=3, stride=2),
-            nn.ReLU(),
-            nn.Conv2d(32, 32, kernel_size=3, stride=1),
-            nn.ReLU(),
-            nn.Flatten(),
-        )
+        self.features = _encoder(encoder, channels, image_shape)
         with torch.no_grad():
             flat_size = self.features(torch.zeros(1, channels, height, width)).shape[1]
         if dueling:
@@ -301,6 +303,25 @@ class QNetwork(nn.Module):
 
     def parameter_count(self) -> int:
         return sum(p.numel() for p in self.parameters())
+
+
+def _encoder(name: str, channels: int, image_shape: tuple[int, int, int]) -> nn.Sequential:
+    if name == "small":
+        return nn.Sequential(
+            nn.Conv2d(channels, 16, kernel_size=5, stride=2), nn.ReLU(),
+            nn.Conv2d(16, 32, kernel_size=3, stride=2), nn.ReLU(),
+            nn.Conv2d(32, 32, kernel_size=3, stride=1), nn.ReLU(),
+            nn.Flatten())
+    if name == "nature":
+        convolutions = nn.Sequential(
+            nn.Conv2d(channels, 32, kernel_size=8, stride=4), nn.ReLU(),
+            nn.Conv2d(32, 64, kernel_size=4, stride=2), nn.ReLU(),
+            nn.Conv2d(64, 64, kernel_size=3, stride=1), nn.ReLU(),
+            nn.Flatten())
+        with torch.no_grad():
+            flat_size = convolutions(torch.zeros(1, channels, *image_shape[:2])).shape[1]
+        return nn.Sequential(*convolutions, nn.Linear(flat_size, 512), nn.ReLU())
+    raise ValueError(f"unknown encoder {name!r}; known: {', '.join(ENCODERS)}")
 
 
 def _mlp_head(in_features: int, out_features: int) -> nn.Sequential:
@@ -463,7 +484,7 @@ class DQNLearner:
         torch.set_num_threads(cfg.torch_threads)
         torch.manual_seed(cfg.seed)
         self.aux_size = len(AUX_TARGET_NAMES) if cfg.aux_weight > 0 else 0
-        self.online = QNetwork(cfg.observation_shape, cfg.num_actions, cfg.dueling, self.aux_size)
+        self.online = QNetwork(cfg.observation_shape, cfg.num_actions, cfg.dueling, self.aux_size, cfg.encoder)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         # The net act() uses: the online net itself, or (async_update) a copy refreshed when an update lands.

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import hashlib
 import math
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,7 @@ from sar_agent.presets import make_config
 from sar_agent.replay import ReplayBatch, ReplayJournal
 from sar_agent.task import AUX_TARGET_NAMES
 
-from configs import ALL_NAMES, config_named
+from configs import ALL_NAMES, config_named, image_shape_for
 
 torch.set_num_threads(1)
 
@@ -37,7 +38,7 @@ SMALL_SHAPE = (18, 24, 3)  # smallest convenient size for QNetwork's valid convo
 
 def small_config(preset: str, **overrides: Any) -> DQNConfig:
     settings: dict[str, Any] = dict(
-        image_shape=SMALL_SHAPE,
+        image_shape=image_shape_for(preset, SMALL_SHAPE),
         buffer_size=40,
         batch_size=8,
         learning_starts=16,
@@ -120,6 +121,27 @@ def test_describe_network_reports_parameter_count() -> None:
         net = QNetwork((39, 52, 3), 5, dueling)
         assert f"parameters = {net.parameter_count():,}" in describe_network(net)
         assert net(torch.zeros(2, 39, 52, 3, dtype=torch.uint8)).shape == (2, 5)
+
+
+def test_the_nature_encoder_is_mnihs_and_takes_36_pixels_or_more() -> None:
+    net = QNetwork((39, 52, 6), 5, dueling=True, encoder="nature")
+    convolutions = [m for m in net.features if isinstance(m, torch.nn.Conv2d)]
+    layers = [(c.out_channels, c.kernel_size[0], c.stride[0]) for c in convolutions]
+    assert layers == [(32, 8, 4), (64, 4, 2), (64, 3, 1)]
+    assert net.features[-2].out_features == 512  # then ReLU, then the dueling heads
+    assert net(torch.zeros(2, 39, 52, 6, dtype=torch.uint8)).shape == (2, 5)
+    assert net.parameter_count() != QNetwork((39, 52, 6), 5, dueling=True).parameter_count()
+    with pytest.raises(ValueError, match="nature encoder needs H, W >= 36"):
+        make_config("strong", encoder="nature", image_shape=(35, 52, 3))
+    with pytest.raises(ValueError, match="encoder must be one of small, nature, got 'resnet'"):
+        make_config("strong", encoder="resnet")
+
+
+def test_the_small_encoder_keeps_its_initial_weights() -> None:
+    """Adding the encoder choice left every earlier run's initial Q-network as it was."""
+    weights = DQNLearner(make_config("strong")).online.state_dict().values()
+    digest = hashlib.sha256(b"".join(w.numpy().tobytes() for w in weights)).hexdigest()
+    assert digest.startswith("45b755bb3c8f0ed1")
 
 
 def test_dueling_q_is_value_plus_centred_advantage() -> None:

@@ -14,7 +14,7 @@ from sar_agent.envs import DirectEnv
 from sar_agent.presets import PRESETS, learner_config, load_experiment, make_config
 from sar_agent.trainer import CHECKPOINT_NAME, RunConfig, Runner, learner_from_checkpoint
 
-from configs import EXPERIMENT_NAMES, EXPERIMENTS, config_named
+from configs import EXPERIMENT_NAMES, EXPERIMENTS, config_named, image_shape_for
 
 SNAPSHOT = Path(__file__).resolve().parent / "snapshots" / "presets.txt"
 FIELDS = {f.name for f in dataclasses.fields(DQNConfig)} - {"preset", "seed"}
@@ -92,8 +92,8 @@ def test_learner_config_takes_an_experiment_by_name_or_path(monkeypatch: pytest.
 def test_a_checkpoint_of_every_kind_evaluates_and_resumes(name: str, tmp_path: Path) -> None:
     """Runs trained under any preset or experiment name: evaluation takes the checkpoint's own config,
     and a run resumes when started with the same configuration (a preset or -p experiment:=)."""
-    small = dict(image_shape=(20, 24, 3), buffer_size=64, batch_size=8, learning_starts=8, episodes_per_part=2,
-                 epsilon_decay_episodes=1, validation_episodes=0, async_update=False)
+    small = dict(image_shape=image_shape_for(name, (20, 24, 3)), buffer_size=64, batch_size=8, learning_starts=8,
+                 episodes_per_part=2, epsilon_decay_episodes=1, validation_episodes=0, async_update=False)
     config = config_named(name, **small)
     torch.manual_seed(0)
     learner = DQNLearner(config)
