@@ -1,7 +1,7 @@
 # Experiment strong_dr_wide. Reproduce: launch_scripts/paper_protocol.sh strong_dr_wide runs/strong_dr_wide
 tested: 'strong_dr trained with wider randomization, train_wide (light 0.55-1.4, noise up to 6, latency up to 0.3 s, walls up to 0.8 of the way to grey)'
-outcome: 'not measured yet'
-measured: 2026-12-17, not yet
+outcome: 'no gain on the shifts: seed 0 82.5 % nominal, grey_walls 7.5 %, dim_light 60 %, side_light 75 %, pixel_noise 80 %, latency 62.5 % (40 arenas)'
+measured: 2026-12-17, 530f776
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
