@@ -99,6 +99,7 @@ class RandomizationConfig:
     latency: tuple[float, float] = (0.0, 0.0)  # s
     wheel_noise: float = 0.0  # relative std per command
     wall_desaturation: tuple[float, float] = (0.0, 0.0)  # each wall's RGB blended towards its grey by U(low, high)
+    wall_shuffle: float = 0.0  # probability per arena that the four wall colours are dealt to the walls at random
 
     def __post_init__(self) -> None:
         problems = [
@@ -113,7 +114,8 @@ class RandomizationConfig:
                                   ("colour_jitter", self.colour_jitter, 1.0),
                                   ("brightness_jitter", self.brightness_jitter, 128.0),
                                   ("contrast_jitter", self.contrast_jitter, 1.0),
-                                  ("wheel_noise", self.wheel_noise, 0.5)):
+                                  ("wheel_noise", self.wheel_noise, 0.5),
+                                  ("wall_shuffle", self.wall_shuffle, 1.0)):
             if not (math.isfinite(value) and 0.0 <= value <= high):
                 problems.append(f"{name} must be in [0, {high}], got {value!r}")
         if not self.render_scales or any(not isinstance(k, int) or not 1 <= k <= 16 for k in self.render_scales):
@@ -149,6 +151,13 @@ RANDOMIZATIONS: Mapping[str, RandomizationConfig] = MappingProxyType({
         colour_jitter=0.15, render_scales=(1, 2), blur_sigma=(0.0, 0.6), brightness_jitter=12.0,
         contrast_jitter=0.12, pixel_noise=(0.0, 6.0), latency=(0.0, 0.3), wheel_noise=0.05,
         wall_desaturation=(0.0, 0.8)),
+    # `train`, with the four wall colours dealt to the walls at random in half the arenas: there a
+    # wall's colour tells nothing of the heading, and the victim itself has to be found (the
+    # grey_walls shift takes the colours away altogether: outside this range too).
+    "train_shuffle": RandomizationConfig(
+        light_direction_jitter=math.radians(40.0), ambient_scale=(0.7, 1.3), diffuse_scale=(0.7, 1.3),
+        colour_jitter=0.12, render_scales=(1, 2), blur_sigma=(0.0, 0.6), brightness_jitter=12.0,
+        contrast_jitter=0.12, pixel_noise=(0.0, 4.0), latency=(0.0, 0.15), wheel_noise=0.05, wall_shuffle=0.5),
 })
 
 
@@ -237,8 +246,11 @@ def draw_appearance(config: RandomizationConfig, seed: int, index: int, camera_s
     scale = int(rng.choice(config.render_scales))
     blur, noise, latency = (float(rng.uniform(*bounds))
                             for bounds in (config.blur_sigma, config.pixel_noise, config.latency))
-    # Drawn last, so that adding it left every earlier profile's arenas as they were.
+    # Drawn last, so that adding them left every earlier profile's arenas as they were.
     walls = tuple(_desaturated(c, float(rng.uniform(*config.wall_desaturation))) for c in walls)
+    shuffled, order = rng.uniform() < config.wall_shuffle, rng.permutation(len(walls))
+    if shuffled:
+        walls = tuple(walls[k] for k in order)
     width, height = camera_size
     return Appearance(
         lighting=lighting, floor_rgba=floor, wall_rgbas=walls, obstacle_rgba=obstacle, victim_rgba=victim,

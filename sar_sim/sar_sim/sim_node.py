@@ -116,7 +116,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
           ("pixel_noise", "[low, high] grey levels of per-pixel Gaussian noise std, drawn per arena"),
           ("latency", "[low, high] s before a command reaches the wheels, per arena"),
           ("wheel_noise", "relative std of each wheel's speed, per command"),
-          ("wall_desaturation", "[low, high]: each wall's RGB moved towards its grey by U(low, high), per arena"))),
+          ("wall_desaturation", "[low, high]: each wall's RGB moved towards its grey by U(low, high), per arena"),
+          ("wall_shuffle", "probability per arena that the wall colours are dealt to the walls at random"))),
 )
 
 

@@ -47,7 +47,7 @@ def test_strong_dr_is_strong_trained_with_randomization() -> None:
     strong, paper = make_config("strong"), make_config("paper")
     assert make_config("strong_dr") == dataclasses.replace(strong, preset="strong_dr", randomization="train")
     assert strong.randomization == paper.randomization == ""
-    with pytest.raises(ValueError, match="randomization must be '' or one of off, train, train_wide, got 'heavy'"):
+    with pytest.raises(ValueError, match="randomization must be '' or one of off, train, .*, got 'heavy'"):
         make_config("strong", randomization="heavy")
 
 

@@ -124,6 +124,24 @@ def test_train_wide_draws_stay_in_its_ranges_short_of_every_shift() -> None:
     assert apply_shift(NOMINAL, "latency").latency > WIDE.latency[1]
 
 
+def test_train_shuffle_deals_the_wall_colours_at_random_in_about_half_the_arenas() -> None:
+    nominal = np.array([w[:3] for w in NOMINAL.wall_rgbas])
+
+    def dealt(a: Appearance) -> tuple[int, ...]:  # which nominal colour each wall shows (jitter 0.12 keeps them apart)
+        return tuple(int(np.argmin(((nominal - np.array(w[:3])) ** 2).sum(axis=1))) for w in a.wall_rgbas)
+
+    shuffle = RANDOMIZATIONS["train_shuffle"]
+    deals = [dealt(draw_appearance(shuffle, 0, k, SIZE)) for k in range(400)]
+    assert all(sorted(d) == [0, 1, 2, 3] for d in deals)  # the same four colours, on other walls
+    assert 0.4 < sum(d != (0, 1, 2, 3) for d in deals) / 400 < 0.53  # half, less the identity deals (1 in 24)
+    assert len(set(deals)) == 24
+    assert all(dealt(draw_appearance(TRAIN, 0, k, SIZE)) == (0, 1, 2, 3) for k in range(100))
+    # Apart from the walls' order, an arena looks as it would under `train`.
+    for k in range(20):
+        a, b = draw_appearance(shuffle, 0, k, SIZE), draw_appearance(TRAIN, 0, k, SIZE)
+        assert sorted(a.wall_rgbas) == sorted(b.wall_rgbas) and replace(a, wall_rgbas=b.wall_rgbas) == b
+
+
 def test_a_shift_overrides_only_its_own_fields() -> None:
     drawn = draw_appearance(TRAIN, 1, 2, SIZE)
     shifted = apply_shift(drawn, "pixel_noise")
@@ -137,7 +155,7 @@ def test_a_shift_overrides_only_its_own_fields() -> None:
     ({"ambient_scale": (1.2, 0.8)}, "ambient_scale"), ({"pixel_noise": (0.0, math.nan)}, "pixel_noise"),
     ({"render_scales": ()}, "render_scales"), ({"render_scales": (0,)}, "render_scales"),
     ({"wheel_noise": -0.1}, "wheel_noise"), ({"colour_jitter": 2.0}, "colour_jitter"),
-    ({"wall_desaturation": (0.0, 1.5)}, "wall_desaturation"),
+    ({"wall_desaturation": (0.0, 1.5)}, "wall_desaturation"), ({"wall_shuffle": 1.5}, "wall_shuffle"),
 ])
 def test_nonsense_ranges_are_refused(fields: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
