@@ -99,7 +99,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("robots", "", "namespaces of several robots stepped together by this one learner, comma-separated "
                   "(/robot0,/robot1) or a list; '' = one robot, in the node's own namespace", any_type=True),
     ParameterSpec("round_episodes", 0, "several robots: episodes handed out between two checkpoints (never across "
-                  "a part's end); 0 = one per robot", 0, 1_000_000),
+                  "a part's end); 0 = 1 for one robot, 25 for several", 0, 1_000_000),
     ParameterSpec("reach_distance", TaskConfig().reach_distance, "m, success radius, centre to centre", 0.05, 1.0),
     ParameterSpec("record", "light", "all | light (frames every frames_every-th training episode and in every "
                   "evaluation) | eval_only | off", any_type=True),  # `-p record:=off` arrives as YAML false

@@ -45,6 +45,13 @@ EVAL_STEP_LIMIT = 400  # the paper's evaluation episodes
 RECONNECT_FIRST_PAUSE_SEC, RECONNECT_LONGEST_PAUSE_SEC = 1.0, 30.0
 
 
+# Episodes per round with several robots, unless round_episodes says otherwise. A robot that ends
+# its episode early waits for the round's longest one: with rounds of one episode per robot, two
+# robots stepped 1.47 at a time on average in the protocol (episodes last 30 to 1000 steps), with
+# 25 they stepped 1.95 at a time and the run took 16.3 min instead of 26.8 (docs/benchmarks.md).
+# The price: a run killed mid-round does that round again.
+DEFAULT_ROUND_EPISODES = 25
+
 @dataclass(frozen=True)
 class RunConfig:
     mode: str = TRAIN
@@ -63,7 +70,8 @@ class RunConfig:
     # a dead agent) resumes where it stopped; '' = always from its first episode. Training always resumes.
     launch_id: str = ""
     # Several robots: the episodes handed out between two checkpoints (a round; never across the
-    # end of a part); 0 = one per robot. A robot lost runs its round again from the checkpoint.
+    # end of a part); 0 = automatic: one episode with one robot, DEFAULT_ROUND_EPISODES with more.
+    # A robot lost runs its round again from the checkpoint.
     round_episodes: int = 0
 
     def __post_init__(self) -> None:
@@ -522,10 +530,11 @@ class Runner:
         return self.next_episode >= self.run.episode_count and self.selection.due(self.next_episode) is None
 
     def _next_round(self) -> range:
-        """The episodes handed out before the next checkpoint: one per robot (or round_episodes),
+        """The episodes handed out before the next checkpoint (RunConfig.round_episodes),
         never across the end of a part (where validation and Table 1 look)."""
         start, per_part = self.next_episode, self.run.episodes_per_part
-        size = self.run.round_episodes or len(self.envs)
+        robots = len(self.envs)
+        size = self.run.round_episodes or (1 if robots == 1 else max(robots, DEFAULT_ROUND_EPISODES))
         return range(start, min(start + size, self.run.episode_count, (start // per_part + 1) * per_part))
 
     # --- a lost world ----------------------------------------------------------------------

@@ -36,6 +36,7 @@ def train(out: Path, port: int, *extra: str) -> subprocess.CompletedProcess:
            "ROS_DISCOVERY_SERVER": f"127.0.0.1:{port}"}
     args = [sys.executable, str(LAUNCHER), "train", "--robots", "2", "--output-dir", str(out), "--max-restarts", "0",
             "-p", "preset:=strong", "-p", "episodes:=4", "-p", "episodes_per_part:=4", "-p", "max_steps:=20",
+            "-p", "round_episodes:=2",
             "-p", "record:=off", *extra]
     return subprocess.run(args, env=env, capture_output=True, text=True, timeout=180)
 

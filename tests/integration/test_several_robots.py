@@ -26,8 +26,8 @@ pytestmark = pytest.mark.ros
 
 ROOT = Path(__file__).resolve().parents[2]
 LAUNCHER = ROOT / "launch_scripts" / "sar_launch.py"
-RUN = ("-p", "episodes_per_part:=4", "-p", "max_steps:=30", "-p", "learning_starts:=20", "-p", "preset:=strong",
-       "-p", "observation_timeout:=2.0", "-p", "service_timeout:=6.0", "-p", "record:=off")
+RUN = ("-p", "episodes_per_part:=4", "-p", "round_episodes:=2", "-p", "max_steps:=30", "-p", "learning_starts:=20",
+       "-p", "preset:=strong", "-p", "observation_timeout:=2.0", "-p", "service_timeout:=6.0", "-p", "record:=off")
 WALL_TIME_COLUMNS = {"steps_per_second", "wall_time"}
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 

@@ -61,7 +61,8 @@ def no_pauses(monkeypatch: pytest.MonkeyPatch) -> None:
 def train(out: Path, envs: list[DirectEnv], episodes: int = EPISODES, hooks: NoHooks | None = None,
           should_stop: Any = lambda: False) -> Runner:
     runner = Runner(envs, RunConfig(episodes=episodes, episodes_per_part=PER_PART, max_steps=MAX_STEPS,
-                                    output_dir=out), tiny(), hooks=hooks or NoHooks(), log=lambda _line: None,
+                                    output_dir=out, round_episodes=len(envs)), tiny(), hooks=hooks or NoHooks(),
+                    log=lambda _line: None,
                     should_stop=should_stop)
     try:
         runner.execute()
@@ -134,8 +135,8 @@ def test_a_lost_robot_s_round_runs_again_on_the_other_and_the_robot_is_used_agai
     hooks, lines = Steps(), []
     lossy = LosingEnv([(4, 5)], unavailable_for=2)  # robot 1 is lost 5 steps into episode 5 (round 4-5)
     envs = [DirectEnv(), lossy]
-    runner = Runner(envs, RunConfig(episodes=9, episodes_per_part=PER_PART, max_steps=MAX_STEPS, output_dir=tmp_path),
-                    tiny(), hooks=hooks, log=lines.append)
+    runner = Runner(envs, RunConfig(episodes=9, episodes_per_part=PER_PART, max_steps=MAX_STEPS, output_dir=tmp_path,
+                                    round_episodes=2), tiny(), hooks=hooks, log=lines.append)
     runner.execute()
     for env in envs:
         env.close()
@@ -171,7 +172,7 @@ def test_a_killed_world_process_is_a_lost_robot_and_a_new_one_takes_its_place(tm
                 os.kill(envs[1].pid, signal.SIGKILL)
 
     runner = Runner(envs, RunConfig(episodes=EPISODES, episodes_per_part=PER_PART, max_steps=MAX_STEPS,
-                                    output_dir=tmp_path), tiny(), hooks=KillOnce(), log=lines.append)
+                                    output_dir=tmp_path, round_episodes=2), tiny(), hooks=KillOnce(), log=lines.append)
     try:
         runner.execute()
     finally:
@@ -181,3 +182,24 @@ def test_a_killed_world_process_is_a_lost_robot_and_a_new_one_takes_its_place(tm
     assert killed and envs[1].pid != killed[0]
     assert any("robot 1 (1) lost: the world's process" in line for line in lines), lines
     assert runner.faults["interruptions"][0]["robots_lost"] == [1]
+
+
+def test_rounds_default_to_one_episode_for_one_robot_and_25_for_several(tmp_path: Path) -> None:
+    envs = [DirectEnv(), DirectEnv()]
+    try:
+        def first_rounds(robots: int, **run: Any) -> list[range]:
+            runner = Runner(envs[:robots], RunConfig(episodes=400, output_dir=tmp_path, **run), tiny(),
+                            log=lambda _line: None)
+            rounds = []
+            for start in (0, 30, 75):
+                runner.next_episode = start
+                rounds.append(runner._next_round())
+            return rounds
+
+        assert first_rounds(1) == [range(0, 1), range(30, 31), range(75, 76)]
+        # Never across a part's end (episodes 49 | 50).
+        assert first_rounds(2) == [range(0, 25), range(30, 50), range(75, 100)]
+        assert first_rounds(2, round_episodes=2) == [range(0, 2), range(30, 32), range(75, 77)]
+    finally:
+        for env in envs:
+            env.close()
