@@ -52,6 +52,9 @@ def measure(mode: str, robots: int, episodes: int, max_steps: int, preset: str, 
     args = [sys.executable, str(ROOT / "launch_scripts" / "sar_launch.py"), mode, "--robots", str(robots),
             "--output-dir", str(out), "--max-restarts", "0", "-p", f"{count}:={episodes}",
             "-p", f"max_steps:={max_steps}", "-p", "record:=off", "-p", f"episodes_per_part:={episodes}",
+            # Rounds of one episode per robot: the log grows every round, and with episodes of one
+            # length (the step limit) no robot waits for another's longer one.
+            "-p", f"round_episodes:={robots}",
             *(("-p", f"preset:={preset}", "-p", "learning_starts:=200") if mode == "train" else ()),
             *(() if polling else NO_POLLING)]
     log = out / ("episodes.csv" if mode == "train" else f"random_{episodes}.csv")
@@ -93,7 +96,7 @@ def measure_in_process(robots: int, episodes: int, max_steps: int, out: Path) ->
     envs = [ProcessEnv() for _ in range(robots)]
     try:
         run = RunConfig(mode="random", eval_episodes=episodes, max_steps=max_steps, output_dir=out,
-                        episodes_per_part=episodes)
+                        episodes_per_part=episodes, round_episodes=robots)
         runner = Runner(envs, run, make_config("paper"), hooks=Clock(), log=lambda _line: None)
         runner.execute()
     finally:
