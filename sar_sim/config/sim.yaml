@@ -32,3 +32,5 @@ sar_sim:
       pixel_noise: [0.0, 0.0]
       latency: [0.0, 0.0]
       wheel_noise: 0.0
+      wall_desaturation: [0.0, 0.0]
+      wall_shuffle: 0.0
