@@ -1,7 +1,7 @@
 # Experiment strong_dr_shuffle. Reproduce: launch_scripts/paper_protocol.sh strong_dr_shuffle runs/strong_dr_shuffle
 tested: 'strong_dr with the wall colours dealt to the walls at random in half the training arenas (train_shuffle)'
-outcome: 'not measured yet'
-measured: 2026-12-17, not yet
+outcome: 'worse: seed 0 70 % nominal, 25 % on grey_walls (40 arenas); training 65.8 % successful, 232 593 env steps'
+measured: 2026-12-17, b15b77d
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
