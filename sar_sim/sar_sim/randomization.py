@@ -128,36 +128,32 @@ class RandomizationConfig:
         return self == RandomizationConfig()
 
 
+# A camera that is not TinyRenderer's flat colours: light from +-40 deg around the nominal
+# direction at 0.7-1.3 of its strength, surfaces +-0.12 off their colour (walls keep their hue
+# cue), blur up to 0.6 px, per-frame exposure changes and sensor noise up to 4 grey levels,
+# half the arenas rendered at twice the size and area-resized (a real sensor integrates over
+# each pixel), command latency up to 0.15 s and 5 % wheel-speed noise. The shift suite below
+# lies outside every one of these ranges.
+_TRAIN = RandomizationConfig(
+    light_direction_jitter=math.radians(40.0), ambient_scale=(0.7, 1.3), diffuse_scale=(0.7, 1.3),
+    colour_jitter=0.12, render_scales=(1, 2), blur_sigma=(0.0, 0.6), brightness_jitter=12.0,
+    contrast_jitter=0.12, pixel_noise=(0.0, 4.0), latency=(0.0, 0.15), wheel_noise=0.05)
+
 # Named training ranges (`-p randomization:=train` on sim_node, or DQNConfig.randomization).
 RANDOMIZATIONS: Mapping[str, RandomizationConfig] = MappingProxyType({
     "off": RandomizationConfig(),
-    # A camera that is not TinyRenderer's flat colours: light from +-40 deg around the nominal
-    # direction at 0.7-1.3 of its strength, surfaces +-0.12 off their colour (walls keep their hue
-    # cue), blur up to 0.6 px, per-frame exposure changes and sensor noise up to 4 grey levels,
-    # half the arenas rendered at twice the size and area-resized (a real sensor integrates over
-    # each pixel), command latency up to 0.15 s and 5 % wheel-speed noise. The shift suite below
-    # lies outside every one of these ranges.
-    "train": RandomizationConfig(
-        light_direction_jitter=math.radians(40.0), ambient_scale=(0.7, 1.3), diffuse_scale=(0.7, 1.3),
-        colour_jitter=0.12, render_scales=(1, 2), blur_sigma=(0.0, 0.6), brightness_jitter=12.0,
-        contrast_jitter=0.12, pixel_noise=(0.0, 4.0), latency=(0.0, 0.15), wheel_noise=0.05),
+    "train": _TRAIN,
     # `train` widened towards the shift suite, each range still short of its shift: light at
     # 0.55-1.4 (dim_light: 0.45), noise up to 6 (pixel_noise: 10), latency up to 0.3 s (latency:
     # 0.5 s), and each wall up to 0.8 of the way to its own grey, so the hue cue fades in some
     # arenas and the victim itself has to be found (grey_walls: all walls one grey, hue and
     # brightness cue both gone).
-    "train_wide": RandomizationConfig(
-        light_direction_jitter=math.radians(40.0), ambient_scale=(0.55, 1.4), diffuse_scale=(0.55, 1.4),
-        colour_jitter=0.15, render_scales=(1, 2), blur_sigma=(0.0, 0.6), brightness_jitter=12.0,
-        contrast_jitter=0.12, pixel_noise=(0.0, 6.0), latency=(0.0, 0.3), wheel_noise=0.05,
-        wall_desaturation=(0.0, 0.8)),
+    "train_wide": replace(_TRAIN, ambient_scale=(0.55, 1.4), diffuse_scale=(0.55, 1.4), colour_jitter=0.15,
+                          pixel_noise=(0.0, 6.0), latency=(0.0, 0.3), wall_desaturation=(0.0, 0.8)),
     # `train`, with the four wall colours dealt to the walls at random in half the arenas: there a
     # wall's colour tells nothing of the heading, and the victim itself has to be found (the
     # grey_walls shift takes the colours away altogether: outside this range too).
-    "train_shuffle": RandomizationConfig(
-        light_direction_jitter=math.radians(40.0), ambient_scale=(0.7, 1.3), diffuse_scale=(0.7, 1.3),
-        colour_jitter=0.12, render_scales=(1, 2), blur_sigma=(0.0, 0.6), brightness_jitter=12.0,
-        contrast_jitter=0.12, pixel_noise=(0.0, 4.0), latency=(0.0, 0.15), wheel_noise=0.05, wall_shuffle=0.5),
+    "train_shuffle": replace(_TRAIN, wall_shuffle=0.5),
 })
 
 
