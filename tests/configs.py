@@ -23,3 +23,11 @@ def image_shape_for(name: str, shape: tuple[int, int, int]) -> tuple[int, int, i
     """``shape``, or the smallest square image the named config's encoder takes if ``shape`` is smaller."""
     side = ENCODERS[config_named(name).encoder]
     return shape if side <= min(shape[:2]) else (side, side, shape[2])
+
+
+def is_recurrent(name: str) -> bool:
+    return config_named(name).memory_size > 0
+
+
+FEEDFORWARD_NAMES = tuple(name for name in ALL_NAMES if not is_recurrent(name))
+RECURRENT_NAMES = tuple(name for name in ALL_NAMES if is_recurrent(name))

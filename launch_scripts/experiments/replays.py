@@ -77,7 +77,7 @@ def replay_episode(env: DirectEnv, learner: DQNLearner, arena_seed: int, index: 
     pose, stalled_steps = info["pose"], 0
     terminated = truncated = False
     while not (terminated or truncated):
-        action, _ = learner.act(observation, 0.0)
+        action, _ = learner.act(observation, 0.0, first=not actions)
         obs, _, terminated, truncated, info = env.step(action)
         observation = frames.push(obs)
         actions.append(action)

@@ -34,3 +34,6 @@ learner:
   randomization: ''
   aux_weight: 0.0
   encoder: small
+  memory_size: 0
+  sequence_length: 8
+  burn_in: 4

@@ -5,7 +5,7 @@ protocol and exploration schedule; ``sar_agent.presets`` holds the configuration
 
 Typical trainer loop (one env step)::
 
-    action, q_values = learner.act(obs, epsilon_at(episode, cfg))
+    action, q_values = learner.act(obs, epsilon_at(episode, cfg), first=step == 0)
     ...send action, wait for the simulator...
     learner.observe(obs, action, reward, next_obs, terminated, truncated)
     loss = learner.train_step_if_due()   # before waiting for the next observation
@@ -32,7 +32,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from sar_agent.checkpoint import generator_state, set_generator_state
-from sar_agent.replay import ReplayBatch, ReplayBuffer, ReplayJournal
+from sar_agent.replay import ReplayBatch, ReplayBuffer, ReplayJournal, SequenceBatch
 from sar_agent.task import AUX_TARGET_NAMES
 from sar_sim.randomization import RANDOMIZATIONS
 
@@ -130,6 +130,16 @@ class DQNConfig:
     # a 512-unit layer: the NatureCNN of Stable-Baselines3's CnnPolicy; images of 36 px or more).
     # Why: SB3's DQN with this encoder matched `strong` without any of its other changes.
     encoder: str = "small"
+    # A recurrent Q-network (DRQN, Hausknecht & Stone 2015; R2D2's burn-in, Kapturowski et al. 2019):
+    # this many GRU units between the encoder and the heads (0 = none, the feed-forward net). Why:
+    # most greedy failures are loops in which the last frame or two cannot tell "stuck" from
+    # "moving" (docs/results.md, "How do greedy episodes end?"); a memory of the episode can. The
+    # state starts at zero with each episode, on the robot as in replay, so a checkpoint (written
+    # between episodes) needs none. With it, batch_size counts sequences of sequence_length steps,
+    # each preceded by up to burn_in steps that only warm the state up.
+    memory_size: int = 0
+    sequence_length: int = 8
+    burn_in: int = 4
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -220,6 +230,14 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
     check(math.isfinite(cfg.aux_weight) and cfg.aux_weight >= 0,
           f"aux_weight must be finite and >= 0, got {cfg.aux_weight}")
     check(cfg.encoder in ENCODERS, f"encoder must be one of {', '.join(ENCODERS)}, got {cfg.encoder!r}")
+    check(isinstance(cfg.memory_size, int) and cfg.memory_size >= 0,
+          f"memory_size must be an int >= 0, got {cfg.memory_size!r}")
+    check(isinstance(cfg.sequence_length, int) and cfg.sequence_length >= 1,
+          f"sequence_length must be an int >= 1, got {cfg.sequence_length!r}")
+    check(isinstance(cfg.burn_in, int) and cfg.burn_in >= 0, f"burn_in must be an int >= 0, got {cfg.burn_in!r}")
+    if cfg.memory_size:  # what the recurrent path does not implement
+        check(cfg.aux_weight == 0, "aux_weight must be 0 with memory_size > 0 (no auxiliary head on a recurrent net)")
+        check(cfg.augment_shift == 0, "augment_shift must be 0 with memory_size > 0 (no shifts of sequences)")
     check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an int >= 0, got {cfg.seed!r}")
     return problems
 
@@ -261,10 +279,12 @@ def epsilon_at(episode: int, cfg: DQNConfig) -> float:
 
 
 class QNetwork(nn.Module):
-    """Small CNN ("simpler than Mnih's"): uint8 N,H,W,C images -> N,A Q-values."""
+    """A CNN encoder (``small``: "simpler than Mnih's"; ``nature``) and Q heads: uint8 N,H,W,C images
+    -> N,A Q-values. With ``memory_size`` a GRU cell sits between them and the net steps through
+    time (``step``, ``unroll``) instead of taking one image at a time (``forward``)."""
 
     def __init__(self, image_shape: tuple[int, int, int], num_actions: int, dueling: bool,
-                 aux_outputs: int = 0, encoder: str = "small") -> None:
+                 aux_outputs: int = 0, encoder: str = "small", memory_size: int = 0) -> None:
         super().__init__()
         height, width, channels = image_shape
         self.image_shape = image_shape
@@ -272,16 +292,58 @@ class QNetwork(nn.Module):
         self.features = _encoder(encoder, channels, image_shape)
         with torch.no_grad():
             flat_size = self.features(torch.zeros(1, channels, height, width)).shape[1]
+        head_size = memory_size or flat_size
         if dueling:
-            self.value_head = _mlp_head(flat_size, 1)
-            self.advantage_head = _mlp_head(flat_size, num_actions)
+            self.value_head = _mlp_head(head_size, 1)
+            self.advantage_head = _mlp_head(head_size, num_actions)
         else:
-            self.q_head = _mlp_head(flat_size, num_actions)
-        # Created last, so the Q-network's initial weights do not depend on whether it exists.
+            self.q_head = _mlp_head(head_size, num_actions)
+        # Created last, so the Q-network's initial weights do not depend on whether they exist.
         self.aux_head = _mlp_head(flat_size, aux_outputs) if aux_outputs else None
+        self.memory = nn.GRUCell(flat_size, memory_size) if memory_size else None
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
+        if self.memory is not None:
+            raise RuntimeError("a recurrent QNetwork steps through time: use step() or unroll()")
         return self._q_values(self._features(images))
+
+    def initial_state(self, count: int) -> torch.Tensor:
+        """The zero state every episode starts from (count, memory_size)."""
+        assert self.memory is not None
+        return torch.zeros(count, self.memory.hidden_size)
+
+    def step(self, images: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One time step: N,H,W,C images and N,M states -> N,A Q-values and the N,M states after them."""
+        assert self.memory is not None
+        state = self.memory(self._features(images), state)
+        return self._q_values(state), state
+
+    def unroll(self, images: torch.Tensor, resets: torch.Tensor,
+               state: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """N,T,H,W,C images in time order -> N,T,A Q-values and the N,T,M states after each step. The
+        state is set to zero before step t of sequence n where ``resets[n, t]`` (N,T bool); ``state``
+        (N,M) is the one before the first step (default: zero)."""
+        assert self.memory is not None
+        count, steps = images.shape[:2]
+        # The encoder and the cell's input weights see all N*T images at once; only the recurrence
+        # runs step by step (GRUCell's equations, with its own weights).
+        cell = self.memory
+        features = self._features(images.flatten(0, 1))
+        inputs = F.linear(features, cell.weight_ih, cell.bias_ih).unflatten(0, (count, steps))
+        state = self.initial_state(count) if state is None else state
+        keep = (~resets).float().unsqueeze(2)
+        states = []
+        for t in range(steps):
+            state = state * keep[:, t]
+            reset_in, update_in, new_in = inputs[:, t].chunk(3, dim=1)
+            reset_h, update_h, new_h = F.linear(state, cell.weight_hh, cell.bias_hh).chunk(3, dim=1)
+            reset_gate = torch.sigmoid(reset_in + reset_h)
+            update_gate = torch.sigmoid(update_in + update_h)
+            candidate = torch.tanh(new_in + reset_gate * new_h)
+            state = (1 - update_gate) * candidate + update_gate * state
+            states.append(state)
+        stacked = torch.stack(states, dim=1)
+        return self._q_values(stacked.flatten(0, 1)).unflatten(0, (count, steps)), stacked
 
     def forward_with_aux(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Q-values and the auxiliary head's predictions (raw: the in-view output is a logit)."""
@@ -408,6 +470,7 @@ class NStepReturns:
         self.n, self.gamma, self.replay = n, gamma, replay
         self.pending: deque[PendingStep] = deque()
         self.last_next_obs: np.ndarray | None = None
+        self.last_stored = -1  # global replay index of this episode's latest stored step (-1: none yet)
 
     def add(self, step: PendingStep, next_obs: np.ndarray, terminated: bool, truncated: bool) -> None:
         self.pending.append(step)
@@ -423,6 +486,7 @@ class NStepReturns:
         while self.pending:
             self._emit_oldest(bootstrap)
         self.last_next_obs = None
+        self.last_stored = -1
 
     def _emit_oldest(self, bootstrap: bool) -> None:
         """Store the oldest pending step's return over all steps pending after it."""
@@ -430,7 +494,9 @@ class NStepReturns:
         discounted_return = sum(step.reward * self.gamma**k for k, step in enumerate(self.pending))
         discount = self.gamma ** len(self.pending) if bootstrap else 0.0
         oldest = self.pending.popleft()
-        self.replay.add(oldest.obs, oldest.action, discounted_return, self.last_next_obs, discount, oldest.aux_target)
+        self.replay.add(oldest.obs, oldest.action, discounted_return, self.last_next_obs, discount, oldest.aux_target,
+                        previous=self.last_stored)
+        self.last_stored = self.replay.total_added - 1
 
     def state_dict(self) -> dict[str, Any]:
         return {
@@ -438,6 +504,7 @@ class NStepReturns:
                        **({} if step.aux_target is None else {"aux_target": torch.from_numpy(step.aux_target.copy())})}
                       for step in self.pending],
             "last_next_obs": None if self.last_next_obs is None else torch.from_numpy(self.last_next_obs.copy()),
+            "last_stored": self.last_stored,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -446,6 +513,7 @@ class NStepReturns:
                              for step in state["steps"])
         last = state["last_next_obs"]
         self.last_next_obs = None if last is None else last.numpy().copy()
+        self.last_stored = int(state.get("last_stored", -1))  # absent from states that predate sequences
 
 
 class BackgroundUpdate:
@@ -484,7 +552,8 @@ class DQNLearner:
         torch.set_num_threads(cfg.torch_threads)
         torch.manual_seed(cfg.seed)
         self.aux_size = len(AUX_TARGET_NAMES) if cfg.aux_weight > 0 else 0
-        self.online = QNetwork(cfg.observation_shape, cfg.num_actions, cfg.dueling, self.aux_size, cfg.encoder)
+        self.online = QNetwork(cfg.observation_shape, cfg.num_actions, cfg.dueling, self.aux_size, cfg.encoder,
+                               cfg.memory_size)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
         # The net act() uses: the online net itself, or (async_update) a copy refreshed when an update lands.
@@ -495,7 +564,8 @@ class DQNLearner:
         act_seed, replay_seed, augment_seed = np.random.SeedSequence(cfg.seed).spawn(3)
         self.act_rng = np.random.default_rng(act_seed)
         self.augment_rng = np.random.default_rng(augment_seed)  # draws only in train_step, one update at a time
-        self.replay = ReplayBuffer(cfg.buffer_size, cfg.observation_shape, replay_seed, self.aux_size)
+        self.replay = ReplayBuffer(cfg.buffer_size, cfg.observation_shape, replay_seed, self.aux_size,
+                                   sequences=cfg.memory_size > 0)
         self.returns = NStepReturns(cfg.n_step, cfg.gamma, self.replay)
         # Several robots in one run: one n-step stream per robot (robot 0's is ``returns``). Each
         # stream is empty between episodes, which is when checkpoints are written.
@@ -505,14 +575,27 @@ class DQNLearner:
         self.episodes_done = 0
         self.last_train_env_step = -1  # guards against two updates for one env step
         self.last_target_sync_env_step = 0
+        # A recurrent net's state per robot, within its current episode (never saved: see memory_size).
+        self.memory_states: dict[int, torch.Tensor] = {}
 
     # ----------------------------------------------------------------- acting
-    def act(self, obs: np.ndarray, epsilon: float) -> tuple[int, np.ndarray]:
-        """Epsilon-greedy action and the online net's Q-values (always, for monitoring)."""
+    def act(self, obs: np.ndarray, epsilon: float, robot: int = 0, first: bool = False) -> tuple[int, np.ndarray]:
+        """Epsilon-greedy action and the online net's Q-values (always, for monitoring).
+
+        A recurrent learner keeps each robot's state from one call to the next: ``first`` says
+        ``obs`` is the first of an episode (the state starts from zero), ``robot`` whose it is."""
         self._check_obs(obs, "obs")
+        # The copy also makes read-only camera buffers acceptable to torch.
+        images = torch.from_numpy(np.array(obs, dtype=np.uint8))[None]
         with torch.no_grad():
-            # The copy also makes read-only camera buffers acceptable to torch.
-            q_values = self.actor(torch.from_numpy(np.array(obs, dtype=np.uint8))[None])[0].numpy()
+            if self.cfg.memory_size:
+                state = self.memory_states.get(robot)
+                if first or state is None:
+                    state = self.actor.initial_state(1)
+                q_batch, self.memory_states[robot] = self.actor.step(images, state)
+            else:
+                q_batch = self.actor(images)
+        q_values = q_batch[0].numpy()
         if self.act_rng.random() < epsilon:
             action = int(self.act_rng.integers(self.cfg.num_actions))
         else:
@@ -574,7 +657,7 @@ class DQNLearner:
         if self._train_due():
             self.last_train_env_step = self.env_steps
             losses.append(self.settle())  # one update at a time, in order
-            batch = self.replay.sample(self.cfg.batch_size)
+            batch = self._sample()
             if self.cfg.async_update:
                 self.background.start(self.train_step, batch)
             else:
@@ -606,12 +689,19 @@ class DQNLearner:
             and self.env_steps != self.last_train_env_step
         )
 
+    def _sample(self) -> ReplayBatch | SequenceBatch:
+        if not self.cfg.memory_size:
+            return self.replay.sample(self.cfg.batch_size)
+        return self.replay.sample_sequences(self.cfg.batch_size, self.cfg.burn_in + self.cfg.sequence_length)
+
     def sync_target(self) -> None:
         self.target.load_state_dict(self.online.state_dict())
         self.last_target_sync_env_step = self.env_steps
 
-    def train_step(self, batch: ReplayBatch) -> float:
+    def train_step(self, batch: ReplayBatch | SequenceBatch) -> float:
         """Sample given: (augment), no_grad target, gather Q(s, a), loss, backward, clip, step."""
+        if isinstance(batch, SequenceBatch):
+            return self._optimize(self._sequence_loss(batch))
         observations = random_shift(batch.observations, self.cfg.augment_shift, self.augment_rng)
         next_observations = random_shift(batch.next_observations, self.cfg.augment_shift, self.augment_rng)
         with torch.no_grad():
@@ -630,6 +720,42 @@ class DQNLearner:
         if self.aux_size:
             assert batch.aux_targets is not None
             loss = loss + self.cfg.aux_weight * auxiliary_loss(aux_predictions, batch.aux_targets)
+        return self._optimize(loss)
+
+    def _sequence_loss(self, batch: SequenceBatch) -> torch.Tensor:
+        """The TD loss of a recurrent net over the last sequence_length steps of each sequence.
+
+        Both nets unroll from a zero state at each sequence's first valid step; the first burn_in
+        steps only warm the online state up (no gradient, no loss: R2D2's burn-in). The bootstrap
+        value of step t is the target net's one step further on, from its state after t, with
+        next_obs (n steps on: for n > 1 the state skips the n - 1 frames between).
+        """
+        burn_in = self.cfg.burn_in
+        valid = batch.valid
+        # Zero state before the window and after a padded (invalid) step, i.e. at the first valid one.
+        resets = torch.cat([torch.ones_like(valid[:, :1]), ~valid[:, :-1]], dim=1)
+        learned = slice(burn_in, None)
+        next_images = batch.next_observations[:, learned].flatten(0, 1)
+        with torch.no_grad():
+            _, target_states = self.target.unroll(batch.observations, resets)
+            next_q_target, _ = self.target.step(next_images, target_states[:, learned].flatten(0, 1))
+            start = None
+            if burn_in:
+                _, warm = self.online.unroll(batch.observations[:, :burn_in], resets[:, :burn_in])
+                start = warm[:, -1]
+        q_values, online_states = self.online.unroll(batch.observations[:, learned], resets[:, learned], start)
+        with torch.no_grad():
+            next_q_online = (self.online.step(next_images, online_states.detach().flatten(0, 1))[0]
+                             if self.cfg.double_q else next_q_target)
+            targets = td_targets(batch.rewards[:, learned].flatten(), batch.discounts[:, learned].flatten(),
+                                 next_q_online, next_q_target, self.cfg.double_q)
+        q_taken = q_values.flatten(0, 1).gather(1, batch.actions[:, learned].reshape(-1, 1)).squeeze(1)
+        errors = (F.smooth_l1_loss if self.cfg.loss == "huber" else F.mse_loss)(q_taken, targets, reduction="none")
+        mask = valid[:, learned].flatten().float()
+        return (errors * mask).sum() / mask.sum()  # every sequence's last step is valid: never 0/0
+
+    def _optimize(self, loss: torch.Tensor) -> float:
+        """Backward, clip, step."""
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if self.cfg.max_grad_norm is not None:
@@ -675,6 +801,7 @@ class DQNLearner:
             if robot != 0:
                 stream.pending.clear()
                 stream.last_next_obs = None
+                stream.last_stored = -1
         set_generator_state(self.act_rng, state["act_rng"])
         if "augment_rng" in state:  # absent from checkpoints that predate augmentation (which never drew from it)
             set_generator_state(self.augment_rng, state["augment_rng"])
@@ -685,6 +812,7 @@ class DQNLearner:
     def load_online_weights(self, weights: dict[str, torch.Tensor]) -> None:
         """Online (and acting) weights only: what evaluation needs from a checkpoint."""
         self.settle()
+        self.memory_states.clear()
         self.online.load_state_dict(weights)
         if self.actor is not self.online:
             copy_weights(self.online, self.actor)

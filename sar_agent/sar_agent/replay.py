@@ -43,6 +43,22 @@ class ReplayBatch(NamedTuple):
     aux_targets: torch.Tensor | None = None  # N, aux_size float32 (NaN: unknown); None without aux targets
 
 
+class SequenceBatch(NamedTuple):
+    """Sampled stretches of episodes, N sequences of T consecutive steps (uint8 N,T,H,W,C images).
+
+    ``valid`` (N,T) is False where a sequence ran past its episode's first step or out of the ring:
+    those steps come before the valid ones, hold copies of the first valid step and are learned
+    from by nobody; a recurrent net starts from a zero state at each sequence's first valid step.
+    """
+
+    observations: torch.Tensor
+    actions: torch.Tensor
+    rewards: torch.Tensor
+    next_observations: torch.Tensor
+    discounts: torch.Tensor
+    valid: torch.Tensor
+
+
 @dataclass(frozen=True)
 class JournalSegment:
     """One journal file: the transitions with global indices [start_total, end_total)."""
@@ -64,13 +80,15 @@ class ReplayBuffer:
     """SB3-style ring buffer with separate obs/next_obs arrays (simple, memory is fine)."""
 
     def __init__(self, capacity: int, obs_shape: tuple[int, int, int], seed: int | np.random.SeedSequence,
-                 aux_size: int = 0) -> None:
+                 aux_size: int = 0, sequences: bool = False) -> None:
         if capacity < 1:
             raise ValueError(f"replay capacity must be >= 1, got {capacity}")
         if aux_size < 0:
             raise ValueError(f"aux_size must be >= 0, got {aux_size}")
         self.aux_size = int(aux_size)
-        self.storage_fields = _STORAGE_FIELDS + (("aux_targets",) if self.aux_size else ())
+        self.sequences = bool(sequences)
+        self.storage_fields = (_STORAGE_FIELDS + (("aux_targets",) if self.aux_size else ())
+                               + (("previous",) if self.sequences else ()))
         self.capacity = int(capacity)
         self.obs_shape = tuple(int(s) for s in obs_shape)
         self.observations = np.zeros((self.capacity, *self.obs_shape), dtype=np.uint8)
@@ -79,6 +97,7 @@ class ReplayBuffer:
         self.rewards = np.zeros(self.capacity, dtype=np.float32)
         self.discounts = np.zeros(self.capacity, dtype=np.float32)
         self.aux_targets = np.full((self.capacity, self.aux_size), np.nan, dtype=np.float32)
+        self.previous = np.full(self.capacity if self.sequences else 0, -1, dtype=np.int64)
         self.pos = 0
         self.full = False
         self.total_added = 0
@@ -95,7 +114,11 @@ class ReplayBuffer:
         return self.capacity if self.full else self.pos
 
     def add(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, discount: float,
-            aux_target: np.ndarray | None = None) -> None:
+            aux_target: np.ndarray | None = None, previous: int = -1) -> None:
+        """Store one transition; ``previous``: the global index of the transition before it in its
+        episode (-1: its first step), kept only by a buffer with ``sequences``."""
+        if self.sequences:
+            self.previous[self.pos] = previous
         if self.aux_size:
             self.aux_targets[self.pos] = np.nan if aux_target is None else aux_target
         self.observations[self.pos] = obs
@@ -112,14 +135,32 @@ class ReplayBuffer:
         if len(self) == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         indices = self.rng.integers(0, len(self), size=batch_size)
-        return ReplayBatch(
-            observations=torch.from_numpy(self.observations[indices]),
-            actions=torch.from_numpy(self.actions[indices]),
-            rewards=torch.from_numpy(self.rewards[indices]),
-            next_observations=torch.from_numpy(self.next_observations[indices]),
-            discounts=torch.from_numpy(self.discounts[indices]),
-            aux_targets=torch.from_numpy(self.aux_targets[indices]) if self.aux_size else None,
-        )
+        return ReplayBatch(**self._transitions_at(indices),
+                           aux_targets=torch.from_numpy(self.aux_targets[indices]) if self.aux_size else None)
+
+    def _transitions_at(self, slots: np.ndarray) -> dict[str, torch.Tensor]:
+        """The five transition fields at ``slots`` (any shape of slot indices), as tensors."""
+        return {name: torch.from_numpy(getattr(self, name)[slots]) for name in _STORAGE_FIELDS}
+
+    def sample_sequences(self, batch_size: int, length: int) -> SequenceBatch:
+        """``batch_size`` sequences of ``length`` consecutive steps of one episode, each ending at a
+        transition drawn uniformly (with replacement) from the filled part, traced back through
+        ``previous``; a sequence that reaches its episode's first step, or the oldest transition
+        still in the ring, is padded in front (``valid`` False)."""
+        if not self.sequences:
+            raise RuntimeError("this replay buffer keeps no sequences (sequences=False)")
+        if len(self) == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        oldest = self.live_start_total()
+        steps = np.empty((batch_size, length), dtype=np.int64)  # global indices
+        valid = np.zeros((batch_size, length), dtype=bool)
+        steps[:, -1] = oldest + self.rng.integers(0, len(self), size=batch_size)
+        valid[:, -1] = True
+        for k in range(length - 2, -1, -1):
+            before = self.previous[steps[:, k + 1] % self.capacity]
+            valid[:, k] = valid[:, k + 1] & (before >= oldest)
+            steps[:, k] = np.where(valid[:, k], before, steps[:, k + 1])
+        return SequenceBatch(**self._transitions_at(steps % self.capacity), valid=torch.from_numpy(valid))
 
     def live_start_total(self) -> int:
         """Global index of the oldest transition still in the ring."""
@@ -149,6 +190,8 @@ class ReplayBuffer:
         }
         if self.aux_size:  # only then, so states without auxiliary targets stay as they were
             state["aux_size"] = self.aux_size
+        if self.sequences:  # likewise
+            state["sequences"] = True
         if include_storage:
             # Copies: the state is a snapshot, the live arrays keep changing.
             state["storage"] = {name: torch.from_numpy(getattr(self, name).copy()) for name in self.storage_fields}
@@ -158,12 +201,13 @@ class ReplayBuffer:
         """Restore counters, RNG and (if present) storage; without storage, arrays are zeroed
         and the caller (ReplayJournal.restore) refills them."""
         aux_size = int(state.get("aux_size", 0))  # absent from states that predate auxiliary targets
+        sequences = bool(state.get("sequences", False))  # and sequences
         if (int(state["capacity"]) != self.capacity or tuple(state["obs_shape"]) != self.obs_shape
-                or aux_size != self.aux_size):
+                or aux_size != self.aux_size or sequences != self.sequences):
             raise ValueError(
                 f"replay state is for capacity={state['capacity']} obs_shape={tuple(state['obs_shape'])} "
-                f"aux_size={aux_size}, buffer has capacity={self.capacity} obs_shape={self.obs_shape} "
-                f"aux_size={self.aux_size}"
+                f"aux_size={aux_size} sequences={sequences}, buffer has capacity={self.capacity} "
+                f"obs_shape={self.obs_shape} aux_size={self.aux_size} sequences={self.sequences}"
             )
         self.pos = int(state["pos"])
         self.full = bool(state["full"])
@@ -176,7 +220,7 @@ class ReplayBuffer:
         for name in self.storage_fields:
             array = getattr(self, name)
             if storage is None:
-                array.fill(np.nan if name == "aux_targets" else 0)
+                array.fill({"aux_targets": np.nan, "previous": -1}.get(name, 0))
             else:
                 array[...] = storage[name].numpy()
 

@@ -670,10 +670,10 @@ class Runner:
         """Sim time of the env's latest observation (an env attribute: info must not depend on history)."""
         return int(getattr(self.envs[robot], "stamp_ns", info.get("stamp_ns", 0)))
 
-    def _act(self, obs: np.ndarray, epsilon: float) -> tuple[int, list[float]]:
+    def _act(self, obs: np.ndarray, epsilon: float, robot: int, first: bool) -> tuple[int, list[float]]:
         if self.learner is None:
             return int(self._random_actions.integers(self.envs[0].action_space.n)), []
-        action, q_values = self.learner.act(obs, epsilon)
+        action, q_values = self.learner.act(obs, epsilon, robot, first)
         return action, [float(q) for q in q_values]
 
     # --- a round: robots step together ----------------------------------------------------
@@ -725,7 +725,7 @@ class Runner:
         frames = FrameStack(self.learner.cfg.frame_stack if self.learner else 1)
         obs = frames.reset(obs)
         started = time.perf_counter()
-        action, q_values = self._act(obs, epsilon)
+        action, q_values = self._act(obs, epsilon, robot, first=True)
         return _Episode(robot, episode, mode, epsilon, arena_seed, options, frames, obs, action, q_values,
                         float(info.get("distance", math.nan)), info.get("pose"), info.get("victim"), started)
 
@@ -759,7 +759,8 @@ class Runner:
             run.success = bool(terminated)
             return True
         run.obs = next_obs
-        run.action, run.q_values = self._act(next_obs, run.epsilon)  # the next command goes out before the bookkeeping
+        # The next command goes out before the bookkeeping.
+        run.action, run.q_values = self._act(next_obs, run.epsilon, run.robot, first=False)
         run.unfinished = transition
         return False
 

@@ -26,10 +26,10 @@ from sar_agent.dqn import (
     td_targets,
 )
 from sar_agent.presets import make_config
-from sar_agent.replay import ReplayBatch, ReplayJournal
+from sar_agent.replay import ReplayBatch, ReplayJournal, SequenceBatch
 from sar_agent.task import AUX_TARGET_NAMES
 
-from configs import ALL_NAMES, config_named, image_shape_for
+from configs import FEEDFORWARD_NAMES, RECURRENT_NAMES, config_named, image_shape_for
 
 torch.set_num_threads(1)
 
@@ -256,7 +256,7 @@ def fixed_batch(size: int = 32, num_actions: int = 5, shape: tuple[int, int, int
     return batch._replace(aux_targets=torch.from_numpy(aux.astype(np.float32)))
 
 
-@pytest.mark.parametrize("preset", ALL_NAMES)
+@pytest.mark.parametrize("preset", FEEDFORWARD_NAMES)
 def test_loss_falls_on_a_fixed_batch(preset: str) -> None:
     # Unshifted, so the batch stays fixed (augmentation has its own tests below).
     learner = DQNLearner(small_config(preset, learning_rate=1e-3, augment_shift=0))
@@ -279,7 +279,7 @@ def test_td_targets_double_q_hand_case() -> None:
     assert vanilla.tolist() == [6.0, 1.0]
 
 
-@pytest.mark.parametrize("preset", ALL_NAMES)
+@pytest.mark.parametrize("preset", FEEDFORWARD_NAMES)
 def test_train_step_loss_matches_hand_computed_target(preset: str) -> None:
     learner = DQNLearner(small_config(preset, augment_shift=0))  # the hand computation sees raw images
     batch = fixed_batch(8, shape=learner.cfg.observation_shape, aux_size=learner.aux_size)
@@ -393,7 +393,7 @@ def run_scripted_episodes(
         epsilon = epsilon_at(episode, learner.cfg)
         for step in range(length):
             obs = random_image((episode, step))
-            action, q_values = learner.act(obs, epsilon)
+            action, q_values = learner.act(obs, epsilon, first=step == 0)
             last = step == length - 1
             reward = 1.0 if action == step % 5 else -0.1
             learner.observe(
@@ -620,3 +620,142 @@ def test_aux_head_learns_the_victim_bearing_that_the_image_shows() -> None:
     for _ in range(300):
         learner.train_step(learner.replay.sample(32))
     assert held_out_loss() < 0.3 * before
+
+
+# --- recurrent Q-network (memory_size) ----------------------------------------------------------
+def recurrent_config(**overrides: Any) -> DQNConfig:
+    settings: dict[str, Any] = dict(memory_size=16, batch_size=4, sequence_length=3, burn_in=2)
+    settings.update(overrides)
+    return small_config("strong_recurrent", **settings)
+
+
+def fixed_sequences(count: int, steps: int, shape: tuple[int, int, int], num_actions: int = 5) -> SequenceBatch:
+    """Random sequences; the first two steps of sequence 0 and the first one of sequence 1 are padding."""
+    rng = np.random.default_rng(1)
+    valid = np.ones((count, steps), dtype=bool)
+    valid[0, :2] = False
+    valid[1, :1] = False
+    return SequenceBatch(
+        observations=torch.from_numpy(rng.integers(0, 256, (count, steps, *shape), dtype=np.uint8)),
+        actions=torch.from_numpy(rng.integers(0, num_actions, (count, steps))),
+        rewards=torch.from_numpy(rng.uniform(-1, 1, (count, steps)).astype(np.float32)),
+        next_observations=torch.from_numpy(rng.integers(0, 256, (count, steps, *shape), dtype=np.uint8)),
+        discounts=torch.from_numpy(rng.choice([0.0, 0.9], (count, steps)).astype(np.float32)),
+        valid=torch.from_numpy(valid),
+    )
+
+
+def test_the_experiments_registry_has_a_recurrent_learner() -> None:
+    assert RECURRENT_NAMES == ("strong_recurrent",)
+
+
+def test_unroll_equals_stepping_with_the_state_reset_where_asked() -> None:
+    torch.manual_seed(0)
+    net = QNetwork((18, 24, 6), 5, dueling=True, memory_size=8)
+    images = torch.from_numpy(np.random.default_rng(0).integers(0, 256, (3, 5, 18, 24, 6), dtype=np.uint8))
+    resets = torch.zeros(3, 5, dtype=torch.bool)
+    resets[1, 2] = True  # sequence 1 starts again at its third step
+    q_values, states = net.unroll(images, resets)
+    for n in range(3):
+        state = net.initial_state(1)
+        for t in range(5):
+            if resets[n, t]:
+                state = net.initial_state(1)
+            q_step, state = net.step(images[n, t][None], state)
+            torch.testing.assert_close(q_step[0], q_values[n, t])
+            torch.testing.assert_close(state[0], states[n, t])
+    with pytest.raises(RuntimeError, match="step"):
+        net(images[:, 0])
+
+
+def test_recurrent_config_refuses_what_it_does_not_implement() -> None:
+    with pytest.raises(ValueError, match="aux_weight must be 0 with memory_size"):
+        make_config("strong", memory_size=8, aux_weight=1.0)
+    with pytest.raises(ValueError, match="augment_shift must be 0 with memory_size"):
+        make_config("strong", memory_size=8, augment_shift=2)
+    with pytest.raises(ValueError, match="memory_size"):
+        make_config("strong", memory_size=-1)
+    with pytest.raises(ValueError, match="sequence_length"):
+        make_config("strong", memory_size=8, sequence_length=0)
+
+
+def test_a_recurrent_learner_remembers_within_an_episode_and_forgets_at_its_start() -> None:
+    learner = DQNLearner(recurrent_config())
+    first, other = random_image(1), random_image(2)
+    q_start = learner.act(first, 0.0, first=True)[1]
+    q_later = learner.act(first, 0.0)[1]  # the same image after one step: another state
+    assert not np.array_equal(q_start, q_later)
+    assert np.array_equal(learner.act(first, 0.0, first=True)[1], q_start)  # a new episode starts afresh
+    # Each robot has its own state: robot 1's episode leaves robot 0's where it was.
+    learner.act(other, 0.0, robot=1, first=True)
+    learner.act(other, 0.0, robot=1)
+    assert np.array_equal(learner.act(first, 0.0, robot=0)[1], q_later)
+
+
+def test_recurrent_loss_matches_a_step_by_step_hand_computation() -> None:
+    learner = DQNLearner(recurrent_config())
+    cfg = learner.cfg
+    batch = fixed_sequences(cfg.batch_size, cfg.burn_in + cfg.sequence_length, cfg.observation_shape)
+    with torch.no_grad():
+        learner.sync_target()
+        for p in learner.target.parameters():  # make online and target disagree
+            p.add_(0.05 * torch.randn_like(p))
+        errors = []
+        for n in range(cfg.batch_size):
+            online_state = target_state = None
+            for t in range(cfg.burn_in + cfg.sequence_length):
+                if not batch.valid[n, t]:
+                    continue
+                if online_state is None:  # the first valid step starts from zero
+                    online_state, target_state = learner.online.initial_state(1), learner.target.initial_state(1)
+                q, online_state = learner.online.step(batch.observations[n, t][None], online_state)
+                _, target_state = learner.target.step(batch.observations[n, t][None], target_state)
+                if t < cfg.burn_in:
+                    continue
+                next_online = learner.online.step(batch.next_observations[n, t][None], online_state)[0][0]
+                next_target = learner.target.step(batch.next_observations[n, t][None], target_state)[0][0]
+                target = batch.rewards[n, t] + batch.discounts[n, t] * next_target[next_online.argmax()]
+                errors.append(torch.nn.functional.smooth_l1_loss(q[0, batch.actions[n, t]], target))
+        expected = torch.stack(errors).mean().item()
+    assert learner.train_step(batch) == pytest.approx(expected, rel=1e-5)
+
+
+def test_recurrent_loss_falls_on_fixed_sequences() -> None:
+    learner = DQNLearner(recurrent_config(learning_rate=1e-3))
+    cfg = learner.cfg
+    batch = fixed_sequences(cfg.batch_size, cfg.burn_in + cfg.sequence_length, cfg.observation_shape)
+    losses = [learner.train_step(batch) for _ in range(100)]
+    assert losses[-1] < 0.2 * losses[0]
+
+
+def test_a_recurrent_learner_stores_linked_episodes_and_learns_from_sequences() -> None:
+    learner = DQNLearner(recurrent_config(buffer_size=200, n_step=1))
+    shape = learner.cfg.observation_shape
+    # Two robots whose episodes interleave step by step, as in a round.
+    for step in range(10):
+        for robot in (0, 1):
+            learner.observe(image(robot * 100 + step, shape), 0, 1.0, image(robot * 100 + step + 1, shape),
+                            False, step == 9, robot=robot)
+    batch = learner.replay.sample_sequences(64, 5)
+    firsts = batch.observations[..., 0, 0, 0].long()
+    for row, valid in zip(firsts, batch.valid):
+        steps = row[valid]
+        assert torch.equal(steps - steps[0], torch.arange(len(steps)))  # consecutive steps of one robot
+        assert len(steps) == 5 or steps[0] % 100 == 0  # short only at an episode's first step
+    losses = feed_random_steps(learner, 40, start=100)
+    assert any(loss is not None for loss in losses)
+
+
+def test_a_recurrent_learner_resumes_bit_identically(tmp_path: Path) -> None:
+    cfg = recurrent_config()
+    total_episodes, stop_after = range(10), 5
+    reference = run_scripted_episodes(DQNLearner(cfg), total_episodes)
+    journal = ReplayJournal(tmp_path / "replay")
+    interrupted = DQNLearner(cfg)
+    before = run_scripted_episodes(interrupted, range(stop_after), journal)
+    save_checkpoint(tmp_path / "checkpoint.pt", interrupted.state_dict(include_replay_storage=False))
+    resumed = DQNLearner(cfg)
+    resumed.load_state_dict(load_checkpoint(tmp_path / "checkpoint.pt"), journal=ReplayJournal(tmp_path / "replay"))
+    after = run_scripted_episodes(resumed, range(stop_after, total_episodes[-1] + 1), journal)
+    assert before + after == reference
+    assert sum(loss is not None for _, _, loss in reference) > 10

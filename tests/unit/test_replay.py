@@ -227,7 +227,7 @@ def test_aux_targets_are_stored_sampled_and_journaled_with_their_transitions(tmp
     ReplayJournal(tmp_path / "replay").restore(restored, state)
     np.testing.assert_array_equal(restored.aux_targets, buffer.aux_targets)
     assert_same_storage(buffer, restored)
-    with pytest.raises(ValueError, match="aux_size=4, buffer has .* aux_size=0"):
+    with pytest.raises(ValueError, match="aux_size=4 sequences=False, buffer has .* aux_size=0"):
         ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0).load_state_dict(buffer.state_dict())
 
 
@@ -240,3 +240,33 @@ def test_a_buffer_without_aux_targets_stores_and_writes_nothing_of_them(tmp_path
     ReplayJournal(tmp_path).flush(buffer, segment_id=0)
     with np.load(tmp_path / "segment_000000.npz") as segment:
         assert "aux_targets" not in segment.files
+
+
+def test_sequences_follow_each_episode_back_to_its_start_or_to_the_oldest_live_step(tmp_path: Path) -> None:
+    buffer = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=3, sequences=True)
+    journal = ReplayJournal(tmp_path / "replay")
+    index = 0
+    for episode, length in enumerate(EPISODE_LENGTHS):
+        for step in range(length):
+            buffer.add(*transition(index), previous=index - 1 if step else -1)
+            index += 1
+        journal.flush(buffer, segment_id=episode)
+    starts = np.cumsum((0, *EPISODE_LENGTHS))  # global index of each episode's first step
+    oldest = buffer.live_start_total()
+    batch = buffer.sample_sequences(200, 6)
+    for rewards, valid in zip(batch.rewards.long(), batch.valid):
+        steps = rewards[valid]  # the rewards are the global indices
+        assert valid[-1] and torch.equal(valid, torch.sort(valid).values)  # padding only in front
+        assert torch.equal(steps - steps[0], torch.arange(len(steps)))
+        episode_start = starts[np.searchsorted(starts, int(steps[-1]), side="right") - 1]
+        assert int(steps[0]) >= max(episode_start, oldest)  # never into the episode before, nor out of the ring
+        assert len(steps) == 6 or int(steps[0]) in (episode_start, oldest)
+    state = buffer.state_dict(include_storage=False)
+    assert state["sequences"] is True
+    restored = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0, sequences=True)
+    ReplayJournal(tmp_path / "replay").restore(restored, state)
+    np.testing.assert_array_equal(restored.previous, buffer.previous)
+    with pytest.raises(ValueError, match="sequences=True, buffer has .* sequences=False"):
+        ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0).load_state_dict(buffer.state_dict())
+    with pytest.raises(RuntimeError, match="no sequences"):
+        ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0).sample_sequences(2, 3)

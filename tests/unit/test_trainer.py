@@ -453,6 +453,29 @@ def test_stacked_preset_trains_and_evaluates_on_directenv(tmp_path: Path) -> Non
                   config, log=lambda _line: None).execute()[0].steps == 10
 
 
+def test_a_recurrent_learner_resumes_between_episodes_exactly_on_directenv(tmp_path: Path) -> None:
+    """The state starts from zero with every episode: a run resumed from its checkpoint (whose learner
+    has never seen the earlier episodes) continues as the uninterrupted run does."""
+    config = tiny_dqn("strong_recurrent", batch_size=4, image_shape=(39, 52, 3))
+
+    def train(output_dir: Path, episodes: int) -> tuple[list[EpisodeRecord], list[tuple[int, list[float]]]]:
+        env, hooks = DirectEnv(), StepLog()
+        try:
+            runner = Runner(env, train_run(output_dir, episodes), config, hooks=hooks, log=lambda _line: None)
+            records = runner.execute()
+        finally:
+            env.close()
+        return records, [(step.episode, step.q_values) for step in hooks.steps]
+
+    uninterrupted, whole_steps = train(tmp_path / "whole", 5)
+    train(tmp_path / "resumed", 3)
+    resumed, resumed_steps = train(tmp_path / "resumed", 5)
+    assert comparable(resumed) == comparable(uninterrupted)
+    # Every Q-value the policy saw: a state carried over from episode 2 would change episode 3's.
+    assert resumed_steps == [step for step in whole_steps if step[0] >= 3]
+    assert any(not math.isnan(record.loss) for record in uninterrupted)
+
+
 # --- shifts and randomization -------------------------------------------------------------------
 def test_a_shifted_evaluation_is_named_logged_and_summarized_by_its_shift(trained: dict[str, Any],
                                                                           tmp_path: Path) -> None:

@@ -1,0 +1,39 @@
+# Experiment strong_recurrent. Reproduce: launch_scripts/paper_protocol.sh strong_recurrent runs/strong_recurrent
+tested: 'strong with a recurrent Q-network (DRQN; R2D2 burn-in): a 128-unit GRU between the encoder and the heads, trained on 4 sequences of 8 steps after 4 burn-in steps'
+outcome: 'not measured yet'
+measured: 2026-12-17, not yet
+learner:
+  image_shape: [39, 52, 3]
+  frame_stack: 2
+  num_actions: 5
+  gamma: 0.9
+  learning_rate: 0.00025
+  adam_eps: 0.00015
+  batch_size: 4
+  buffer_size: 50000
+  learning_starts: 1000
+  train_frequency: 4
+  target_update_interval: 1000
+  double_q: true
+  dueling: true
+  n_step: 3
+  loss: huber
+  max_grad_norm: 10.0
+  reward_scale: 0.1
+  step_cost: 0.0
+  stall_penalty: 2.0
+  epsilon_start: 1.0
+  epsilon_end: 0.1
+  episodes_per_part: 50
+  epsilon_decay_episodes: 25
+  torch_threads: 1
+  async_update: true
+  augment_shift: 0
+  validation_episodes: 0
+  validation_from_part: 1
+  randomization: ''
+  aux_weight: 0.0
+  encoder: small
+  memory_size: 128
+  sequence_length: 8
+  burn_in: 4
