@@ -68,3 +68,12 @@ def test_peers_trains_sb3_dqn_on_the_run_s_budget_and_writes_summaries_beside_it
     summary = json.loads((run / "peer_sb3_dqn_eval_2_summary.json").read_text())
     assert summary["env_steps"] == 200 and summary["table2"]["episodes"] == 2 and summary["arena_seed"] == 1_000_000
     assert (run / "peer_sb3_dqn.zip").is_file() and len((run / "peer_sb3_dqn_eval_2.csv").read_text().splitlines()) == 3
+
+
+def test_bench_learner_prints_a_row_per_configuration_with_its_ratio() -> None:
+    text = run_benchmark("bench_learner.py", "strong", "strong_recurrent", "--rounds", "1", "--updates", "2",
+                         "--actions", "3")
+    rows = [line for line in text.splitlines() if line.startswith("| `")]
+    assert [row.split("|")[1].strip() for row in rows] == ["`strong`", "`strong_recurrent`"]
+    assert rows[0].split("|")[5].strip() == "1.00"  # the reference
+    assert rows[1].split("|")[3].strip() == "32"  # 4 sequences of 8 steps: strong's 32 TD terms

@@ -528,3 +528,16 @@ def test_aux_probe_script_compares_the_head_with_ground_truth(trained: dict[str,
                         r"\d+\.\d% of the steps", lines[3])
     with pytest.raises(SystemExit, match="no auxiliary head"):
         script.main([str(trained["out"]), "--episodes", "1"])
+
+
+def test_export_policy_script_ships_the_online_weights_and_config(trained: dict[str, Any], tmp_path: Path) -> None:
+    export = load_script("export_policy")
+    assert export.main([str(trained["out"]), str(tmp_path / "policy"), "--command", "train.sh", "--commit",
+                        "abc1234"]) == 0
+    shipped = torch.load(tmp_path / "policy" / "policy.pt", map_location="cpu", weights_only=True)
+    assert set(shipped) == {"learner", "trained"} and set(shipped["learner"]) == {"config", "online"}
+    assert shipped["trained"] == {"command": "train.sh", "seed": 0, "commit": "abc1234", "episodes": EPISODES}
+    full = torch.load(trained["out"] / CHECKPOINT_NAME, map_location="cpu", weights_only=True)["learner"]
+    assert shipped["learner"]["config"] == full["config"]
+    assert all(torch.equal(shipped["learner"]["online"][k], v) for k, v in full["online"].items())
+    assert export.main([str(tmp_path / "nothing"), str(tmp_path / "out"), "--command", "x", "--commit", "y"]) == 2
