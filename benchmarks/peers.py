@@ -6,7 +6,8 @@ gamma 0.9, buffer 50 000, batch 32, train_freq 4, target update 1000, learning_s
 2.5e-4, epsilon 1 -> 0.1 over the first 25 % of the steps. It trains in-process on ``DirectEnv``
 (the run's arena sequence: seed, then arena 0, 1, ...; the 1000-step limit) for exactly the env
 steps the run took (from its ``episodes.csv``), then plays the run's held-out arenas greedily
-(arena seed 1 000 000 + seed, 400-step limit), 40 and 100 of them. Its summaries go next to the
+(those its own evaluation played: the ``arena_seed`` of its ``eval_*_summary.json``, else 1 000 000 as
+``paper_protocol.sh`` evaluates every seed; 400-step limit), 40 and 100 of them. Its summaries go next to the
 run's, as ``peer_sb3_dqn_eval_40_summary.json``, so ``launch_scripts/results_table.py`` puts the two
 side by side; its model as ``peer_sb3_dqn.zip``.
 
@@ -46,6 +47,13 @@ def run_budget(run: Path) -> tuple[int, int]:
     summary = run / "episodes_summary.json"
     seed = int(json.loads(summary.read_text()).get("arena_seed", 0)) if summary.exists() else 0
     return steps, seed
+
+
+def held_out_seed(run: Path) -> int:
+    """The arena seed the run itself was evaluated on (the protocol's 1 000 000 for every training seed)."""
+    for summary in sorted(run.glob("eval_*_summary.json")):
+        return int(json.loads(summary.read_text())["arena_seed"])
+    return EVAL_SEED_OFFSET
 
 
 def stacked(env_factory: Any, seed: int) -> Any:
@@ -111,9 +119,10 @@ def main() -> int:
     model, train_seconds = train(steps, seed, settings)
     model.save(args.run / f"peer_{PEER}.zip")
     print(f"trained in {train_seconds:.0f} s", flush=True)
+    eval_seed = held_out_seed(args.run)
     extra = {"env_steps": steps, "train_wall_time_s": train_seconds, "settings": settings, "seed": seed}
     for episodes in args.eval:
-        summary = write(args.run, f"peer_{PEER}_eval_{episodes}", evaluate(model, episodes, seed + EVAL_SEED_OFFSET),
+        summary = write(args.run, f"peer_{PEER}_eval_{episodes}", evaluate(model, episodes, eval_seed),
                         extra)
         table = summary["table2"]
         print(f"greedy on {episodes} held-out arenas: success {rate(table['success_rate'])}, average steps "

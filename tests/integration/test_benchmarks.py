@@ -62,8 +62,11 @@ def test_peers_trains_sb3_dqn_on_the_run_s_budget_and_writes_summaries_beside_it
     run = tmp_path / "strong"
     run.mkdir()
     (run / "episodes.csv").write_text("mode,part,episode,steps\ntrain,0,0,120\ntrain,0,1,80\n")
+    # Training seed 1, evaluated (as paper_protocol.sh evaluates every seed) on the arenas of seed 1 000 000.
+    (run / "episodes_summary.json").write_text(json.dumps({"arena_seed": 1}))
+    (run / "eval_40_summary.json").write_text(json.dumps({"arena_seed": 1_000_000}))
     text = run_benchmark("peers.py", str(run), "--eval", "2", "--learning-starts", "50")
-    assert "peer sb3_dqn: 200 env steps (the run took 200), seed 0" in text
+    assert "peer sb3_dqn: 200 env steps (the run took 200), seed 1" in text
     assert re.search(r"greedy on 2 held-out arenas: success \d+ %, average steps \d+\.\d\d", text), text
     summary = json.loads((run / "peer_sb3_dqn_eval_2_summary.json").read_text())
     assert summary["env_steps"] == 200 and summary["table2"]["episodes"] == 2 and summary["arena_seed"] == 1_000_000
