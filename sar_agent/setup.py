@@ -13,7 +13,7 @@ setup(
         (f"share/{PACKAGE}/launch", ["launch/train.launch.xml"]),
         # Trained policies (weights and config, loaded with weights_only=True) and their model cards.
         *((f"share/{PACKAGE}/policies/{name}", [f"policies/{name}/policy.pt", f"policies/{name}/MODEL_CARD.md"])
-          for name in ("strong",)),
+          for name in ("strong", "strong_nature")),
     ],
     install_requires=["setuptools", "numpy", "torch", "gymnasium", "mcap", "mcap-ros2-support",
                       "matplotlib", "pillow", "pyyaml"],

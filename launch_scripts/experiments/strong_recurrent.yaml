@@ -1,7 +1,7 @@
 # Experiment strong_recurrent. Reproduce: launch_scripts/paper_protocol.sh strong_recurrent runs/strong_recurrent
 tested: 'strong with a recurrent Q-network (DRQN; R2D2 burn-in): a 128-unit GRU between the encoder and the heads, trained on 4 sequences of 8 steps after 4 burn-in steps'
-outcome: 'not measured yet'
-measured: 2026-12-17, not yet
+outcome: 'seed 0: 87.5 % / 109.60 on the 40 held-out arenas, 92 % / 95.90 on the 100 (strong seed 0: 82.5 %, 83 %); one seed, promising'
+measured: 2026-12-17, commit 2a58c0b
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2

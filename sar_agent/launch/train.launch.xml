@@ -2,7 +2,7 @@
      The same graph without `launch`: launch_scripts/sar_launch.py. -->
 <launch>
   <arg name="mode" default="train" description="train | eval | random"/>
-  <arg name="preset" default="paper" description="paper | strong | strong_dr (strong trained with domain randomization)"/>
+  <arg name="preset" default="paper" description="paper | strong | strong_nature (strong with the NatureCNN encoder) | strong_dr (strong trained with domain randomization)"/>
   <arg name="episodes" default="400"/>
   <arg name="eval_episodes" default="40"/>
   <arg name="output_dir" default="runs/default"/>

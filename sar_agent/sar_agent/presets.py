@@ -49,6 +49,14 @@ PRESETS: Mapping[str, Mapping[str, Any]] = MappingProxyType({
         **_PROTOCOL, "frame_stack": 2, "gamma": 0.9, "learning_rate": 2.5e-4, "adam_eps": 1.5e-4,
         "double_q": True, "dueling": True, "n_step": 3, "loss": "huber", "max_grad_norm": 10.0,
         "reward_scale": 0.1, "stall_penalty": 2.0, "async_update": True, "randomization": ""}),
+    # `strong` with Mnih et al. 2015's NatureCNN encoder (32/64/64 channels, 8/4/3 kernels, a
+    # 512-unit layer; SB3's CnnPolicy) in place of the paper's small CNN: over three seeds the best
+    # learner here (docs/results.md, "A larger encoder").
+    "strong_nature": MappingProxyType({
+        **_PROTOCOL, "frame_stack": 2, "gamma": 0.9, "learning_rate": 2.5e-4, "adam_eps": 1.5e-4,
+        "double_q": True, "dueling": True, "n_step": 3, "loss": "huber", "max_grad_norm": 10.0,
+        "reward_scale": 0.1, "stall_penalty": 2.0, "async_update": True, "randomization": "",
+        "encoder": "nature"}),
     # `strong`, trained on randomized light, colours, camera effects and actuation
     # (sar_sim.randomization.RANDOMIZATIONS["train"]): for cameras that are not TinyRenderer's.
     "strong_dr": MappingProxyType({

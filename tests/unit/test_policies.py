@@ -17,8 +17,8 @@ POLICIES = Path(__file__).resolve().parents[2] / "sar_agent" / "policies"
 SHIPPED = sorted(p.parent.name for p in POLICIES.glob("*/policy.pt"))
 
 
-def test_the_strong_policy_is_shipped() -> None:
-    assert "strong" in SHIPPED
+def test_the_strong_and_strong_nature_policies_are_shipped() -> None:
+    assert {"strong", "strong_nature"} <= set(SHIPPED)
 
 
 @pytest.mark.parametrize("name", SHIPPED)

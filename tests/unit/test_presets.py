@@ -34,7 +34,7 @@ def test_every_preset_resolves_to_its_committed_snapshot() -> None:
 
 
 def test_presets_are_complete_and_read_only() -> None:
-    assert list(PRESETS) == ["paper", "strong", "strong_dr"]
+    assert list(PRESETS) == ["paper", "strong", "strong_nature", "strong_dr"]
     for name, fields in PRESETS.items():
         assert set(fields) == FIELDS, (name, FIELDS ^ set(fields))
         with pytest.raises(TypeError):
@@ -49,6 +49,16 @@ def test_strong_dr_is_strong_trained_with_randomization() -> None:
     assert strong.randomization == paper.randomization == ""
     with pytest.raises(ValueError, match="randomization must be '' or one of off, train, .*, got 'heavy'"):
         make_config("strong", randomization="heavy")
+
+
+def test_strong_nature_is_strong_with_the_nature_encoder() -> None:
+    strong = make_config("strong")
+    assert make_config("strong_nature") == dataclasses.replace(strong, preset="strong_nature", encoder="nature")
+    assert strong.encoder == "small"
+
+
+def test_no_experiment_is_named_after_a_preset() -> None:
+    assert not set(EXPERIMENT_NAMES) & set(PRESETS)
 
 
 def test_every_experiment_says_what_it_tested_and_how_it_came_out() -> None:
