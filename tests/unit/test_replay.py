@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import shutil
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -200,20 +202,27 @@ def test_flush_refuses_non_increasing_segment_id(tmp_path: Path) -> None:
 AUX_SIZE = 4
 
 
+def add_journaled_episodes(buffer: ReplayBuffer, journal: ReplayJournal,
+                           extra: Callable[[int, int], dict[str, Any]]) -> None:
+    """Episodes of EPISODE_LENGTHS, transition(index) plus ``extra(index, step in episode)`` each, every
+    episode journaled at its end as the trainer does."""
+    index = 0
+    for episode, length in enumerate(EPISODE_LENGTHS):
+        for step in range(length):
+            buffer.add(*transition(index), **extra(index, step))
+            index += 1
+        journal.flush(buffer, segment_id=episode)
+
+
 def aux_of(index: int) -> np.ndarray:
     return np.array([index, -index, index / 2, index % 2], dtype=np.float32)
 
 
 def test_aux_targets_are_stored_sampled_and_journaled_with_their_transitions(tmp_path: Path) -> None:
     buffer = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=4, aux_size=AUX_SIZE)
-    journal = ReplayJournal(tmp_path / "replay")
-    index = 0
-    for episode, length in enumerate(EPISODE_LENGTHS):
-        for _ in range(length):
-            # Every third transition has no ground truth: it is stored as NaN.
-            buffer.add(*transition(index), aux_target=None if index % 3 == 0 else aux_of(index))
-            index += 1
-        journal.flush(buffer, segment_id=episode)
+    # Every third transition has no ground truth: it is stored as NaN.
+    add_journaled_episodes(buffer, ReplayJournal(tmp_path / "replay"),
+                           lambda index, _step: {"aux_target": None if index % 3 == 0 else aux_of(index)})
     batch = buffer.sample(64)
     assert batch.aux_targets is not None and batch.aux_targets.shape == (64, AUX_SIZE)
     for reward, aux in zip(batch.rewards.tolist(), batch.aux_targets.numpy()):
@@ -244,13 +253,8 @@ def test_a_buffer_without_aux_targets_stores_and_writes_nothing_of_them(tmp_path
 
 def test_sequences_follow_each_episode_back_to_its_start_or_to_the_oldest_live_step(tmp_path: Path) -> None:
     buffer = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=3, sequences=True)
-    journal = ReplayJournal(tmp_path / "replay")
-    index = 0
-    for episode, length in enumerate(EPISODE_LENGTHS):
-        for step in range(length):
-            buffer.add(*transition(index), previous=index - 1 if step else -1)
-            index += 1
-        journal.flush(buffer, segment_id=episode)
+    add_journaled_episodes(buffer, ReplayJournal(tmp_path / "replay"),
+                           lambda index, step: {"previous": index - 1 if step else -1})
     starts = np.cumsum((0, *EPISODE_LENGTHS))  # global index of each episode's first step
     oldest = buffer.live_start_total()
     batch = buffer.sample_sequences(200, 6)
