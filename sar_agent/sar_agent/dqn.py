@@ -40,6 +40,8 @@ STATE_FORMAT_VERSION = 1
 
 # QNetwork's valid convolutions (5/2, 3/2, 3/1) need at least 17 pixels per side.
 MIN_IMAGE_SIDE = 17
+# The TD losses DQNConfig.loss names.
+TD_LOSSES: Mapping[str, Callable[..., torch.Tensor]] = MappingProxyType({"huber": F.smooth_l1_loss, "mse": F.mse_loss})
 # The encoders QNetwork can take, and the smallest image side each one's valid convolutions allow.
 ENCODERS: Mapping[str, int] = MappingProxyType({"small": MIN_IMAGE_SIDE, "nature": 36})
 
@@ -197,7 +199,7 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
     check(isinstance(cfg.double_q, bool), f"double_q must be a bool, got {cfg.double_q!r}")
     check(isinstance(cfg.dueling, bool), f"dueling must be a bool, got {cfg.dueling!r}")
     check(isinstance(cfg.n_step, int) and cfg.n_step >= 1, f"n_step must be an int >= 1, got {cfg.n_step!r}")
-    check(cfg.loss in ("mse", "huber"), f"loss must be 'mse' or 'huber', got {cfg.loss!r}")
+    check(cfg.loss in TD_LOSSES, f"loss must be 'mse' or 'huber', got {cfg.loss!r}")
     check(
         cfg.max_grad_norm is None or cfg.max_grad_norm > 0,
         f"max_grad_norm must be None or > 0, got {cfg.max_grad_norm}",
@@ -713,10 +715,7 @@ class DQNLearner:
         else:
             q_values = self.online(observations)
         q_taken = q_values.gather(1, batch.actions.unsqueeze(1)).squeeze(1)
-        if self.cfg.loss == "huber":
-            loss = F.smooth_l1_loss(q_taken, targets)
-        else:
-            loss = F.mse_loss(q_taken, targets)
+        loss = TD_LOSSES[self.cfg.loss](q_taken, targets)
         if self.aux_size:
             assert batch.aux_targets is not None
             loss = loss + self.cfg.aux_weight * auxiliary_loss(aux_predictions, batch.aux_targets)
@@ -750,7 +749,7 @@ class DQNLearner:
             targets = td_targets(batch.rewards[:, learned].flatten(), batch.discounts[:, learned].flatten(),
                                  next_q_online, next_q_target, self.cfg.double_q)
         q_taken = q_values.flatten(0, 1).gather(1, batch.actions[:, learned].reshape(-1, 1)).squeeze(1)
-        errors = (F.smooth_l1_loss if self.cfg.loss == "huber" else F.mse_loss)(q_taken, targets, reduction="none")
+        errors = TD_LOSSES[self.cfg.loss](q_taken, targets, reduction="none")
         mask = valid[:, learned].flatten().float()
         return (errors * mask).sum() / mask.sum()  # every sequence's last step is valid: never 0/0
 
