@@ -1,8 +1,9 @@
 """What one gradient step and one action cost, per learner configuration, on this CPU (no env, no ROS).
 
 Each configuration's learner is filled with random camera-sized episodes, then times ``train_step`` on
-freshly sampled batches (a sequence batch for a recurrent learner) and ``act`` on one observation,
-on one torch thread as in training. Prints milliseconds and the ratio to the first configuration,
+freshly sampled batches (a sequence batch for a recurrent learner), ``act`` on one observation and
+``act_batch`` for two robots at once (what a tick of two robots costs the agent), on one torch thread
+as in training. Prints milliseconds and the ratio to the first configuration,
 interleaving the configurations in rounds so that a slow patch of a shared machine hits them all
 (the figures are medians over rounds).
 
@@ -49,8 +50,8 @@ def filled_learner(name: str) -> DQNLearner:
     return learner
 
 
-def time_round(learner: DQNLearner, updates: int, actions: int) -> tuple[float, float]:
-    """(ms per gradient step, ms per action)."""
+def time_round(learner: DQNLearner, updates: int, actions: int) -> tuple[float, float, float]:
+    """(ms per gradient step, ms per action, ms per two robots' actions in one pass)."""
     batches = [learner._sample() for _ in range(updates)]
     start = time.perf_counter()
     for batch in batches:
@@ -60,7 +61,12 @@ def time_round(learner: DQNLearner, updates: int, actions: int) -> tuple[float, 
     start = time.perf_counter()
     for step in range(actions):
         learner.act(obs, 0.0, first=step == 0)
-    return update_ms, (time.perf_counter() - start) / actions * 1000
+    act_ms = (time.perf_counter() - start) / actions * 1000
+    pair = [obs, learner.replay.observations[1]]
+    start = time.perf_counter()
+    for step in range(actions):
+        learner.act_batch(pair, [0.0, 0.0], [0, 1], [step == 0] * 2)
+    return update_ms, act_ms, (time.perf_counter() - start) / actions * 1000
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -73,20 +79,22 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     learners = {name: filled_learner(name) for name in args.configs}
-    times: dict[str, list[tuple[float, float]]] = {name: [] for name in args.configs}
+    times: dict[str, list[tuple[float, float, float]]] = {name: [] for name in args.configs}
     for _ in range(args.rounds):
         for name, learner in learners.items():
             times[name].append(time_round(learner, args.updates, args.actions))
     reference = statistics.median(t[0] for t in times[args.configs[0]])
-    print("| configuration | parameters | TD terms per step | gradient step (ms) | ratio | act (ms) |")
-    print("|---|---|---|---|---|---|")
+    print("| configuration | parameters | TD terms per step | gradient step (ms) | ratio | act (ms) "
+          "| 2 robots in one pass (ms) | ratio to 2 acts |")
+    print("|---|---|---|---|---|---|---|---|")
     for name, learner in learners.items():
         cfg = learner.cfg
         terms = cfg.batch_size * (cfg.sequence_length if cfg.memory_size else 1)
         update = statistics.median(t[0] for t in times[name])
         act = statistics.median(t[1] for t in times[name])
+        pair = statistics.median(t[2] for t in times[name])
         print(f"| `{name}` | {learner.online.parameter_count():,} | {terms} | {update:.1f} | "
-              f"{update / reference:.2f} | {act:.2f} |")
+              f"{update / reference:.2f} | {act:.2f} | {pair:.2f} | {pair / (2 * act):.2f} |")
     return 0
 
 

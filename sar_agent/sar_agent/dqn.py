@@ -20,7 +20,7 @@ import copy
 import dataclasses
 import math
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -586,23 +586,41 @@ class DQNLearner:
 
         A recurrent learner keeps each robot's state from one call to the next: ``first`` says
         ``obs`` is the first of an episode (the state starts from zero), ``robot`` whose it is."""
-        self._check_obs(obs, "obs")
+        return self.act_batch([obs], [epsilon], [robot], [first])[0]
+
+    def act_batch(self, observations: Sequence[np.ndarray], epsilons: Sequence[float], robots: Sequence[int],
+                  firsts: Sequence[bool]) -> list[tuple[int, np.ndarray]]:
+        """``act`` for several robots at once: one forward pass over their observations (what N
+        robots stepping together cost about as much as one), then each robot's epsilon-greedy draw in
+        the order given, as that many ``act`` calls would draw."""
+        if not len(observations) == len(epsilons) == len(robots) == len(firsts) > 0:
+            raise ValueError("act_batch needs one epsilon, robot and first flag per observation, and one at least")
+        if len(set(robots)) != len(robots):
+            raise ValueError(f"act_batch: each robot acts once per call, got {list(robots)}")
+        for obs in observations:
+            self._check_obs(obs, "obs")
         # The copy also makes read-only camera buffers acceptable to torch.
-        images = torch.from_numpy(np.array(obs, dtype=np.uint8))[None]
+        images = torch.from_numpy(np.stack([np.asarray(obs, dtype=np.uint8) for obs in observations]))
         with torch.no_grad():
             if self.cfg.memory_size:
-                state = self.memory_states.get(robot)
-                if first or state is None:
-                    state = self.actor.initial_state(1)
-                q_batch, self.memory_states[robot] = self.actor.step(images, state)
+                states = torch.cat([self._memory_state(robot, first) for robot, first in zip(robots, firsts)])
+                q_batch, states = self.actor.step(images, states)
+                for row, robot in enumerate(robots):
+                    self.memory_states[robot] = states[row:row + 1]
             else:
                 q_batch = self.actor(images)
-        q_values = q_batch[0].numpy()
-        if self.act_rng.random() < epsilon:
-            action = int(self.act_rng.integers(self.cfg.num_actions))
-        else:
-            action = int(np.argmax(q_values))
-        return action, q_values.astype(np.float32, copy=False)
+        chosen = []
+        for q_values, epsilon in zip(q_batch.numpy(), epsilons):
+            if self.act_rng.random() < epsilon:
+                action = int(self.act_rng.integers(self.cfg.num_actions))
+            else:
+                action = int(np.argmax(q_values))
+            chosen.append((action, q_values.astype(np.float32, copy=False)))
+        return chosen
+
+    def _memory_state(self, robot: int, first: bool) -> torch.Tensor:
+        state = self.memory_states.get(robot)
+        return self.actor.initial_state(1) if first or state is None else state
 
     # ------------------------------------------------------------ experience
     def observe(

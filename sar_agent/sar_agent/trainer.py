@@ -670,11 +670,19 @@ class Runner:
         """Sim time of the env's latest observation (an env attribute: info must not depend on history)."""
         return int(getattr(self.envs[robot], "stamp_ns", info.get("stamp_ns", 0)))
 
-    def _act(self, obs: np.ndarray, epsilon: float, robot: int, first: bool) -> tuple[int, list[float]]:
+    def _choose_actions(self, runs: list[_Episode]) -> None:
+        """The next action of each episode under way, in robot order: one forward pass for all of
+        them (``DQNLearner.act_batch``), each robot drawing as if it acted alone."""
+        if not runs:  # the round's last episodes just ended
+            return
         if self.learner is None:
-            return int(self._random_actions.integers(self.envs[0].action_space.n)), []
-        action, q_values = self.learner.act(obs, epsilon, robot, first)
-        return action, [float(q) for q in q_values]
+            for run in runs:
+                run.action, run.q_values = int(self._random_actions.integers(self.envs[0].action_space.n)), []
+            return
+        chosen = self.learner.act_batch([run.obs for run in runs], [run.epsilon for run in runs],
+                                        [run.robot for run in runs], [run.steps == 0 for run in runs])
+        for run, (action, q_values) in zip(runs, chosen):
+            run.action, run.q_values = action, [float(q) for q in q_values]
 
     # --- a round: robots step together ----------------------------------------------------
     def _run_round(self, episodes: range, robots: list[int], mode: str, arena_seed: int, step_limit: int,
@@ -682,8 +690,10 @@ class Runner:
         """The round's episodes on ``robots``, handed out in order (the lowest robot first) as robots
         become free. Each tick all robots under way step together: every command goes out, then
         the previous steps are stored and learned from (one update check per env step), then every
-        observation comes in, in robot order. The order depends on episode lengths alone, so a run
-        is the same whatever the timing; with one robot it is one episode, exactly as always."""
+        observation comes in, in robot order (a robot whose episode ended starts its next one), and
+        one forward pass chooses every robot's next action. The order depends on episode lengths
+        alone, so a run is the same whatever the timing; with one robot it is one episode, exactly
+        as always."""
         training = mode == TRAIN
         queue, active = deque(episodes), {}
         begun: list[tuple[int, int]] = []
@@ -694,6 +704,7 @@ class Runner:
                 if queue:
                     begun.append((queue[0], robot))
                     active[robot] = self._begin_episode(robot, queue.popleft(), mode, arena_seed, step_limit)
+            self._choose_actions([active[robot] for robot in sorted(active)])
             while active:
                 ticking = sorted(active)
                 for robot in ticking:
@@ -708,6 +719,7 @@ class Runner:
                     if queue:
                         begun.append((queue[0], robot))
                         active[robot] = self._begin_episode(robot, queue.popleft(), mode, arena_seed, step_limit)
+                self._choose_actions([active[robot] for robot in sorted(active)])
         except SimulatorLost as error:
             raise RobotLost(robot, error, begun) from error
         return sorted(finished, key=lambda record: record.episode)
@@ -724,10 +736,10 @@ class Runner:
         obs, info = self.envs[robot].reset(options=options)
         frames = FrameStack(self.learner.cfg.frame_stack if self.learner else 1)
         obs = frames.reset(obs)
-        started = time.perf_counter()
-        action, q_values = self._act(obs, epsilon, robot, first=True)
-        return _Episode(robot, episode, mode, epsilon, arena_seed, options, frames, obs, action, q_values,
-                        float(info.get("distance", math.nan)), info.get("pose"), info.get("victim"), started)
+        # The first action comes with the other robots' (_choose_actions).
+        return _Episode(robot, episode, mode, epsilon, arena_seed, options, frames, obs, -1, [],
+                        float(info.get("distance", math.nan)), info.get("pose"), info.get("victim"),
+                        time.perf_counter())
 
     def _learn_while_stepping(self, run: _Episode, training: bool) -> None:
         """While the simulator (another process, under ROS) moves the robot: store the previous
@@ -741,7 +753,8 @@ class Runner:
             run.losses.append(loss)
 
     def _step_episode(self, run: _Episode, training: bool) -> bool:
-        """Takes the robot's observation; True if its episode ended with it."""
+        """Takes the robot's observation; True if its episode ended with it (else its next action is
+        still to be chosen)."""
         next_obs, reward, terminated, truncated, info = self.envs[run.robot].step_wait()
         next_obs = run.frames.push(next_obs)
         run.steps += 1
@@ -759,8 +772,6 @@ class Runner:
             run.success = bool(terminated)
             return True
         run.obs = next_obs
-        # The next command goes out before the bookkeeping.
-        run.action, run.q_values = self._act(next_obs, run.epsilon, run.robot, first=False)
         run.unfinished = transition
         return False
 

@@ -80,3 +80,4 @@ def test_bench_learner_prints_a_row_per_configuration_with_its_ratio() -> None:
     assert [row.split("|")[1].strip() for row in rows] == ["`strong`", "`strong_recurrent`"]
     assert rows[0].split("|")[5].strip() == "1.00"  # the reference
     assert rows[1].split("|")[3].strip() == "32"  # 4 sequences of 8 steps: strong's 32 TD terms
+    assert all(len(row.split("|")) == 10 and float(row.split("|")[8]) > 0 for row in rows)  # the two robots' pass

@@ -365,6 +365,41 @@ def test_act_rejects_wrong_observation() -> None:
         learner.act(np.zeros(SMALL_SHAPE, dtype=np.float32), 0.0)
 
 
+@pytest.mark.parametrize("recurrent", [False, True], ids=["feedforward", "recurrent"])
+def test_act_batch_acts_as_each_robot_acting_alone(recurrent: bool) -> None:
+    """One forward pass for three robots: the same actions, Q-values (to float rounding), draws and
+    (recurrent) per-robot states as three act() calls in robot order; robot 1 starts an episode
+    part-way, so its state restarts from zero while the others carry theirs."""
+    config = recurrent_config() if recurrent else small_config("strong")
+    together, alone = DQNLearner(config), DQNLearner(config)
+    shape = config.observation_shape
+    for step in range(6):
+        observations = [random_image((step, robot), shape) for robot in range(3)]
+        epsilons = [0.0, 0.5, 1.0]
+        firsts = [step == 0, step in (0, 3), step == 0]
+        batched = together.act_batch(observations, epsilons, [0, 1, 2], firsts)
+        single = [alone.act(obs, eps, robot, first)
+                  for robot, (obs, eps, first) in enumerate(zip(observations, epsilons, firsts))]
+        assert [a for a, _ in batched] == [a for a, _ in single]
+        for (_, q_batched), (_, q_single) in zip(batched, single):
+            np.testing.assert_allclose(q_batched, q_single, rtol=1e-5, atol=1e-6)
+    assert together.act_rng.bit_generator.state == alone.act_rng.bit_generator.state
+    assert together.memory_states.keys() == alone.memory_states.keys() == ({0, 1, 2} if recurrent else set())
+    for robot, state in together.memory_states.items():
+        torch.testing.assert_close(state, alone.memory_states[robot])
+
+
+def test_act_batch_refuses_ragged_or_repeated_robots() -> None:
+    learner = DQNLearner(small_config("strong"))
+    obs = random_image(0, learner.cfg.observation_shape)
+    with pytest.raises(ValueError, match="one epsilon, robot and first flag per observation"):
+        learner.act_batch([obs, obs], [0.0], [0, 1], [True, True])
+    with pytest.raises(ValueError, match="one epsilon, robot and first flag per observation"):
+        learner.act_batch([], [], [], [])
+    with pytest.raises(ValueError, match="each robot acts once per call"):
+        learner.act_batch([obs, obs], [0.0, 0.0], [1, 1], [True, True])
+
+
 # -------------------------------------------------- determinism and resume
 def episode_plan(episode: int) -> tuple[int, str]:
     """Length and ending of scripted episode ``episode``: all three endings occur."""

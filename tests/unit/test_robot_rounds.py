@@ -98,6 +98,24 @@ def test_two_robots_run_the_same_episodes_twice_and_learn_from_every_step(tmp_pa
     assert summary["robots"] == 2 and 0 < summary["wall_time_s"] < sum(r.wall_time for r in first.records)
 
 
+def test_robots_stepping_together_choose_their_actions_in_one_forward_pass(tmp_path: Path,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    batch_sizes: list[int] = []
+    act_batch = trainer.DQNLearner.act_batch
+
+    def counting(self: Any, observations: Any, *args: Any) -> Any:
+        batch_sizes.append(len(observations))
+        return act_batch(self, observations, *args)
+
+    monkeypatch.setattr(trainer.DQNLearner, "act_batch", counting)
+    runner = train(tmp_path, [DirectEnv(), DirectEnv()])
+    # Every step's action came from a batch (an episode's first action and one after each step but
+    # its last), and both robots shared one while both ran: only a round's tail acts alone.
+    actions = sum(record.steps for record in runner.records)
+    assert sum(batch_sizes) == actions
+    assert set(batch_sizes) == {1, 2} and len(batch_sizes) < 0.75 * actions
+
+
 def test_a_greedy_evaluation_is_the_same_with_one_robot_or_three(tmp_path: Path) -> None:
     trained = train(tmp_path / "run", [DirectEnv()], episodes=2)
 

@@ -1,0 +1,39 @@
+# Experiment strong_dr_nature. Reproduce: launch_scripts/paper_protocol.sh strong_dr_nature runs/strong_dr_nature
+tested: 'strong_dr with the NatureCNN encoder (strong_nature trained on the randomization profile train)'
+outcome: 'running'
+measured: 2026-12-17, 6d003e2
+learner:
+  image_shape: [39, 52, 3]
+  frame_stack: 2
+  num_actions: 5
+  gamma: 0.9
+  learning_rate: 0.00025
+  adam_eps: 0.00015
+  batch_size: 32
+  buffer_size: 50000
+  learning_starts: 1000
+  train_frequency: 4
+  target_update_interval: 1000
+  double_q: true
+  dueling: true
+  n_step: 3
+  loss: huber
+  max_grad_norm: 10.0
+  reward_scale: 0.1
+  step_cost: 0.0
+  stall_penalty: 2.0
+  epsilon_start: 1.0
+  epsilon_end: 0.1
+  episodes_per_part: 50
+  epsilon_decay_episodes: 25
+  torch_threads: 1
+  async_update: true
+  augment_shift: 0
+  validation_episodes: 0
+  validation_from_part: 1
+  randomization: train
+  aux_weight: 0.0
+  encoder: nature
+  memory_size: 0
+  sequence_length: 8
+  burn_in: 4
