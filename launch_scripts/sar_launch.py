@@ -6,8 +6,7 @@
     python launch_scripts/sar_launch.py train --robots 2 --output-dir runs/two -p preset:=strong
 
 With ``--robots N`` (N > 1) it starts N simulators, in namespaces /robot0 ... /robot{N-1}, without
-/clock (one clock cannot come from N worlds) and without polling waits, and one agent that steps
-them all (robots parameter).
+/clock (one clock cannot come from N worlds), and one agent that steps them all (robots parameter).
 
 Ctrl-C (SIGINT) or SIGTERM is forwarded to both nodes, which stop cleanly; the exit code is the
 agent's (0 when its episodes are done), or non-zero if either node failed for good. A node that
@@ -177,11 +176,6 @@ def main(argv: list[str] | None = None) -> int:
         sim_parameters.setdefault("publish_clock", "false")
         agent_parameters.setdefault("robots", ",".join(namespaces))
         agent_parameters["use_sim_time"] = "false"  # no /clock: each robot's time is its observation stamps
-        # No polling waits (docs/benchmarks.md): with N robots a simulator's next command comes a
-        # whole tick later, after the agent has served the others, so polling for it, and the
-        # agent's for each observation, only takes cores from the simulators and the learner.
-        sim_parameters.setdefault("command_poll_period", "0.0")
-        agent_parameters.setdefault("observation_poll_period", "0.0")
     sims = [Supervised(f"sim_node {ns}" if ns else "sim_node",
                        [str(BIN / "sim_node"), *ros_args(sim_parameters), *(["-r", f"__ns:={ns}"] if ns else [])],
                        args.max_restarts, args.respawn_delay) for ns in namespaces or [""]]

@@ -1,6 +1,6 @@
 # Experiment strong_dr_nature. Reproduce: launch_scripts/paper_protocol.sh strong_dr_nature runs/strong_dr_nature
 tested: 'strong_dr with the NatureCNN encoder (strong_nature trained on the randomization profile train)'
-outcome: 'running'
+outcome: 'worse than both parents: over seeds 0-2, 75.8 % nominal and 13.3 % on grey walls (40 arenas); dim light, side light, noise and latency 73.8-78.8 % over seeds 0-1'
 measured: 2026-12-17, 6d003e2
 learner:
   image_shape: [39, 52, 3]

@@ -19,15 +19,13 @@
     <param from="$(find-pkg-share sar_sim)/config/sim.yaml"/>
   </node>
   <!-- Several robots: one simulator per namespace, none on /clock (one clock cannot come from N
-       worlds) and none polling for its next command, which comes a whole tick later (after the
-       agent served the others); a lost one costs its round, which the others run again. -->
+       worlds); a lost one costs its round, which the others run again. -->
   <group if="$(eval '$(var robots) > 1')">
     <push_ros_namespace namespace="robot0"/>
     <node pkg="sar_sim" exec="sim_node" name="sar_sim" output="screen"
           respawn="true" respawn_delay="2.0" respawn_max_retries="5">
       <param from="$(find-pkg-share sar_sim)/config/sim.yaml"/>
       <param name="publish_clock" value="false"/>
-      <param name="command_poll_period" value="0.0"/>
     </node>
   </group>
   <group if="$(eval '$(var robots) > 1')">
@@ -36,7 +34,6 @@
           respawn="true" respawn_delay="2.0" respawn_max_retries="5">
       <param from="$(find-pkg-share sar_sim)/config/sim.yaml"/>
       <param name="publish_clock" value="false"/>
-      <param name="command_poll_period" value="0.0"/>
     </node>
   </group>
   <group if="$(eval '$(var robots) > 2')">
@@ -45,7 +42,6 @@
           respawn="true" respawn_delay="2.0" respawn_max_retries="5">
       <param from="$(find-pkg-share sar_sim)/config/sim.yaml"/>
       <param name="publish_clock" value="false"/>
-      <param name="command_poll_period" value="0.0"/>
     </node>
   </group>
   <group if="$(eval '$(var robots) > 3')">
@@ -54,7 +50,6 @@
           respawn="true" respawn_delay="2.0" respawn_max_retries="5">
       <param from="$(find-pkg-share sar_sim)/config/sim.yaml"/>
       <param name="publish_clock" value="false"/>
-      <param name="command_poll_period" value="0.0"/>
     </node>
   </group>
 
@@ -72,6 +67,5 @@
     <param name="robots"
            value="$(eval '&quot;,&quot;.join(&quot;/robot%d&quot; % i for i in range($(var robots))) if $(var robots) &gt; 1 else &quot;&quot;')"/>
     <param name="use_sim_time" value="$(eval '$(var robots) == 1')"/>
-    <param name="observation_poll_period" value="$(eval '0.0 if $(var robots) > 1 else 0.01')"/>
   </node>
 </launch>

@@ -621,15 +621,9 @@ def test_launch_xml_names_real_executables_and_declared_parameters(tmp_path: Pat
     for group in groups:
         sim = group.find("node")
         assert (sim.get("pkg"), sim.get("exec"), sim.get("name")) == ("sar_sim", "sim_node", names.SIM_NODE_NAME)
-        assert [(p.get("name"), p.get("value")) for p in sim.findall("param")][1:] == \
-            [("publish_clock", "false"), ("command_poll_period", "0.0")]
-    agent_params = {p.get("name"): p.get("value") for p in nodes[names.AGENT_NODE_NAME].findall("param")
-                    if p.get("name")}
-    assert launch_value(agent_params["robots"], {**args, "robots": "3"}) == "/robot0,/robot1,/robot2"
-    # One robot polls as agent_node does by default; several do not (as sar_launch.py --robots).
-    assert float(launch_value(agent_params["observation_poll_period"], args)) == \
-        RosEnvConfig().observation_poll_period
-    assert float(launch_value(agent_params["observation_poll_period"], {**args, "robots": "2"})) == 0.0
+        assert [(p.get("name"), p.get("value")) for p in sim.findall("param")][1:] == [("publish_clock", "false")]
+    assert launch_value(next(p.get("value") for p in nodes[names.AGENT_NODE_NAME].findall("param")
+                             if p.get("name") == "robots"), {**args, "robots": "3"}) == "/robot0,/robot1,/robot2"
 
     yamls = {}
     for name, path in files.items():
