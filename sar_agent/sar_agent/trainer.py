@@ -673,8 +673,6 @@ class Runner:
     def _choose_actions(self, runs: list[_Episode]) -> None:
         """The next action of each episode under way, in robot order: one forward pass for all of
         them (``DQNLearner.act_batch``), each robot drawing as if it acted alone."""
-        if not runs:  # the round's last episodes just ended
-            return
         if self.learner is None:
             for run in runs:
                 run.action, run.q_values = int(self._random_actions.integers(self.envs[0].action_space.n)), []
@@ -688,12 +686,11 @@ class Runner:
     def _run_round(self, episodes: range, robots: list[int], mode: str, arena_seed: int, step_limit: int,
                    part: int | None) -> list[EpisodeRecord]:
         """The round's episodes on ``robots``, handed out in order (the lowest robot first) as robots
-        become free. Each tick all robots under way step together: every command goes out, then
-        the previous steps are stored and learned from (one update check per env step), then every
-        observation comes in, in robot order (a robot whose episode ended starts its next one), and
-        one forward pass chooses every robot's next action. The order depends on episode lengths
-        alone, so a run is the same whatever the timing; with one robot it is one episode, exactly
-        as always."""
+        become free. Each tick all robots under way step together: one forward pass chooses every
+        robot's action, every command goes out, then the previous steps are stored and learned from
+        (one update check per env step), then every observation comes in, in robot order (a robot
+        whose episode ended starts its next one). The order depends on episode lengths alone, so a
+        run is the same whatever the timing; with one robot it is one episode, exactly as always."""
         training = mode == TRAIN
         queue, active = deque(episodes), {}
         begun: list[tuple[int, int]] = []
@@ -704,9 +701,9 @@ class Runner:
                 if queue:
                     begun.append((queue[0], robot))
                     active[robot] = self._begin_episode(robot, queue.popleft(), mode, arena_seed, step_limit)
-            self._choose_actions([active[robot] for robot in sorted(active)])
             while active:
                 ticking = sorted(active)
+                self._choose_actions([active[robot] for robot in ticking])
                 for robot in ticking:
                     self.envs[robot].step_async(active[robot].action)
                 for robot in ticking:
@@ -719,7 +716,6 @@ class Runner:
                     if queue:
                         begun.append((queue[0], robot))
                         active[robot] = self._begin_episode(robot, queue.popleft(), mode, arena_seed, step_limit)
-                self._choose_actions([active[robot] for robot in sorted(active)])
         except SimulatorLost as error:
             raise RobotLost(robot, error, begun) from error
         return sorted(finished, key=lambda record: record.episode)
