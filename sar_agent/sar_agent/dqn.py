@@ -199,7 +199,7 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
     check(isinstance(cfg.double_q, bool), f"double_q must be a bool, got {cfg.double_q!r}")
     check(isinstance(cfg.dueling, bool), f"dueling must be a bool, got {cfg.dueling!r}")
     check(isinstance(cfg.n_step, int) and cfg.n_step >= 1, f"n_step must be an int >= 1, got {cfg.n_step!r}")
-    check(cfg.loss in TD_LOSSES, f"loss must be 'mse' or 'huber', got {cfg.loss!r}")
+    check(cfg.loss in TD_LOSSES, f"loss must be one of {sorted(TD_LOSSES)}, got {cfg.loss!r}")
     check(
         cfg.max_grad_norm is None or cfg.max_grad_norm > 0,
         f"max_grad_norm must be None or > 0, got {cfg.max_grad_norm}",
