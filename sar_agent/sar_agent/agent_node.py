@@ -31,7 +31,15 @@ from sar_agent.recording import AGENT_TOPICS, CONTINUE, STOP, EpisodeRecorder, R
 from sar_agent.ros_env import COMMAND_TYPES, GraphConflict, RosEnv, RosEnvConfig, publish, recorded_topics
 from sar_agent.tables import summarize, table1, table1_cells, table2_cells, text
 from sar_agent.task import TaskConfig
-from sar_agent.trainer import EVAL_SEED_OFFSET, EVAL_STEP_LIMIT, EpisodeRecord, RunConfig, Runner, StepRecord
+from sar_agent.trainer import (
+    EVAL_SEED_OFFSET,
+    EVAL_STEP_LIMIT,
+    EpisodeRecord,
+    RunConfig,
+    RunFolderBusy,
+    Runner,
+    StepRecord,
+)
 from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import seconds_to_time
 from sar_msgs_py.interrupts import InterruptOnce
@@ -41,8 +49,8 @@ from sar_sim.randomization import SHIFTS
 ALL_SHIFTS, NOMINAL = "all", "nominal"
 EXIT_DONE, EXIT_FAILED, EXIT_NEEDS_USER, EXIT_INTERRUPTED = 0, 1, 2, 130
 # Failures a restart cannot cure: a parameter or checkpoint that does not fit, a file that cannot
-# be written, another graph on the ROS domain.
-NEEDS_USER = (ValueError, FileNotFoundError, WriteError, RecordingFailed, GraphConflict)
+# be written, another graph on the ROS domain, another process running the same mode in the run folder.
+NEEDS_USER = (ValueError, FileNotFoundError, WriteError, RecordingFailed, GraphConflict, RunFolderBusy)
 EXIT_CODES = {EXIT_DONE: "its episodes are done", EXIT_FAILED: "failed; started again, it resumes",
               EXIT_NEEDS_USER: "a bad parameter or a file it cannot write: restarting will not help",
               EXIT_INTERRUPTED: "interrupted (Ctrl-C, SIGTERM); started again, it resumes"}

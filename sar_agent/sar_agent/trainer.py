@@ -7,12 +7,15 @@ the same on ``DirectEnv`` (in-process) and ``RosEnv`` (over the simulator's topi
 from __future__ import annotations
 
 import csv
+import fcntl
 import io
 import json
 import math
+import os
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol
@@ -303,6 +306,10 @@ class ModelSelection:
         return best
 
 
+class RunFolderBusy(RuntimeError):
+    """Another process is running the same mode (the same logs, summary, checkpoint) in this run folder."""
+
+
 @dataclass
 class RunFiles:
     """A run folder: checkpoint (and replay journal) to resume from, CSV logs, JSON summaries, best.pt."""
@@ -326,6 +333,30 @@ class RunFiles:
     def progress(self) -> Path:
         """eval / random: where the episodes done so far are kept, for a restart with the same launch_id."""
         return self.run.output_dir / f"{self.log_stem}_progress.json"
+
+    @property
+    def lock(self) -> Path:
+        return self.run.output_dir / f".{self.log_stem}.lock"
+
+    @contextmanager
+    def claimed(self) -> Iterator[None]:
+        """This mode's files of the folder (train, eval_40_dim_light, ...) held for one process while it
+        runs: a second one writing the same CSV, summary or checkpoint stops at once with a clear error
+        instead of interleaving them. Other modes (each shift's evaluation) still run side by side.
+        An flock, which the kernel drops when the process dies: a crash leaves no stale lock."""
+        fd = os.open(self.lock, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise RunFolderBusy(
+                    f"another process is running {self.log_stem} in {self.run.output_dir} (it holds "
+                    f"{self.lock.name}): wait for it to end, or give this run another output_dir") from None
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())  # who holds it, for a user who looks
+            yield
+        finally:
+            os.close(fd)  # closing the descriptor releases the flock
 
     def save(self, learner: DQNLearner, records: list[EpisodeRecord], next_episode: int,
              selection: ModelSelection, faults: dict[str, list[Any]], replay_changed: bool = True,
@@ -500,6 +531,12 @@ class Runner:
 
     # --- the loop -------------------------------------------------------------------------
     def execute(self) -> list[EpisodeRecord]:
+        """Run (or resume) this mode's episodes to the end or to a stop; the folder's files for the
+        mode are held for this process meanwhile (``RunFolderBusy`` if another holds them)."""
+        with self.files.claimed():
+            return self._execute()
+
+    def _execute(self) -> list[EpisodeRecord]:
         self.prepare()
         self.hooks.on_run_start(self.run.mode, self.next_episode)
         total, started = self.run.episode_count, time.perf_counter()

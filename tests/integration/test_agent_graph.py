@@ -48,7 +48,7 @@ from sar_agent.presets import learner_config
 from sar_agent.profiles import PROFILE_KEYS
 from sar_agent.replay import ReplayJournal
 from sar_agent.ros_env import GraphConflict, RosEnv, RosEnvConfig, publish
-from sar_agent.trainer import EVAL_SEED_OFFSET, config_from_state
+from sar_agent.trainer import EVAL_SEED_OFFSET, RunConfig, RunFiles, config_from_state
 from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import array_to_image, seconds_to_time, yaw_to_quaternion
 
@@ -554,6 +554,19 @@ def test_an_invalid_learner_parameter_fails_the_node_with_the_reason(tmp_path: P
     assert done.returncode == 2, (done.returncode, done.stderr[-4000:])
     assert "gamma must be in [0, 1], got -0.5" in done.stderr, done.stderr[-4000:]
 
+
+
+def test_a_second_agent_on_a_busy_run_folder_exits_2_at_once(tmp_path: Path) -> None:
+    """Two processes running one mode into one run folder would interleave its CSV and summary: the
+    second one stops before its first episode, naming the folder and the lock."""
+    run = RunConfig(mode="random", eval_episodes=2, output_dir=tmp_path / "run")
+    with RunFiles(run).claimed():  # this test process holds random_2, as a running agent would
+        done = subprocess.run([str(BIN / "agent_node"), "--ros-args", "-p", "mode:=random", "-p", "eval_episodes:=2",
+                               "-p", "record:=off", "-p", f"output_dir:={run.output_dir}"],
+                              env=child_env(), capture_output=True, text=True, timeout=90, cwd=tmp_path)
+    assert done.returncode == 2, (done.returncode, done.stderr[-4000:])
+    assert f"RunFolderBusy: another process is running random_2 in {run.output_dir}" in done.stderr, done.stderr[-4000:]
+    assert not (run.output_dir / "random_2.csv").exists()
 
 def sim_parameters(node: Node) -> dict:
     service = f"/{names.SIM_NODE_NAME}"
