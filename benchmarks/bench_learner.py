@@ -23,21 +23,17 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sar_agent.dqn import DQNConfig, DQNLearner
-from sar_agent.presets import PRESETS, load_experiment, make_config
+from sar_agent.dqn import DQNLearner
+from sar_agent.presets import config_named
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "launch_scripts" / "experiments"
 
 EPISODE_STEPS, EPISODES = 100, 10
 
 
-def config_named(name: str) -> DQNConfig:
-    return make_config(name) if name in PRESETS else load_experiment(name, EXPERIMENTS).config()
-
-
 def filled_learner(name: str) -> DQNLearner:
     # Synchronous updates: the timing is the update's own, not the overlap's.
-    learner = DQNLearner(replace(config_named(name), async_update=False))
+    learner = DQNLearner(replace(config_named(name, EXPERIMENTS), async_update=False))
     rng = np.random.default_rng(0)
     shape = learner.cfg.observation_shape
     for _ in range(EPISODES):
@@ -52,7 +48,7 @@ def filled_learner(name: str) -> DQNLearner:
 
 def time_round(learner: DQNLearner, updates: int, actions: int) -> tuple[float, float, float]:
     """(ms per gradient step, ms per action, ms per two robots' actions in one pass)."""
-    batches = [learner._sample() for _ in range(updates)]
+    batches = [learner.sample_batch() for _ in range(updates)]
     start = time.perf_counter()
     for batch in batches:
         learner.train_step(batch)

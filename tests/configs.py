@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from sar_agent import presets
 from sar_agent.dqn import ENCODERS, DQNConfig
-from sar_agent.presets import PRESETS, load_experiment, make_config
+from sar_agent.presets import PRESETS
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "launch_scripts" / "experiments"
 EXPERIMENT_NAMES = tuple(sorted(path.stem for path in EXPERIMENTS.glob("*.yaml")))
@@ -14,9 +15,7 @@ ALL_NAMES = (*PRESETS, *EXPERIMENT_NAMES)
 
 
 def config_named(name: str, **overrides: Any) -> DQNConfig:
-    if name in PRESETS:
-        return make_config(name, **overrides)
-    return load_experiment(name, EXPERIMENTS).config(**overrides)
+    return presets.config_named(name, EXPERIMENTS, **overrides)
 
 
 def image_shape_for(name: str, shape: tuple[int, int, int]) -> tuple[int, int, int]:

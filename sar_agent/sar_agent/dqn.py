@@ -677,7 +677,7 @@ class DQNLearner:
         if self._train_due():
             self.last_train_env_step = self.env_steps
             losses.append(self.settle())  # one update at a time, in order
-            batch = self._sample()
+            batch = self.sample_batch()
             if self.cfg.async_update:
                 self.background.start(self.train_step, batch)
             else:
@@ -709,7 +709,8 @@ class DQNLearner:
             and self.env_steps != self.last_train_env_step
         )
 
-    def _sample(self) -> ReplayBatch | SequenceBatch:
+    def sample_batch(self) -> ReplayBatch | SequenceBatch:
+        """One batch of what train_step learns from: transitions, or sequences for a recurrent net."""
         if not self.cfg.memory_size:
             return self.replay.sample(self.cfg.batch_size)
         return self.replay.sample_sequences(self.cfg.batch_size, self.cfg.burn_in + self.cfg.sequence_length)

@@ -109,6 +109,14 @@ def load_experiment(source: str | Path, root: Path = EXPERIMENTS_DIR) -> Experim
                       MappingProxyType(dict(document["learner"])))
 
 
+def config_named(name: str, root: Path = EXPERIMENTS_DIR, **overrides: Any) -> DQNConfig:
+    """The product preset of that name, else the registered experiment (``root/<name>.yaml``):
+    what tests and benchmarks take by name, as ``paper_protocol.sh`` does."""
+    if name in PRESETS:
+        return make_config(name, **overrides)
+    return load_experiment(name, root).config(**overrides)
+
+
 def learner_config(preset: str = "paper", experiment: str = "", **overrides: Any) -> DQNConfig:
     """What a run trains: the experiment when one is named (a name in launch_scripts/experiments or
     a path to its YAML), else the product preset; ``overrides`` set individual fields."""
