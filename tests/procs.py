@@ -1,9 +1,23 @@
-"""Processes of a run, from /proc (Linux): children of a launcher by command line, alive or not."""
+"""Processes of the tests: the environment a child imports the sources with, and a run's processes
+from /proc (Linux): children of a launcher by command line, alive or not."""
 
 from __future__ import annotations
 
 import contextlib
+import os
 from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def sources_env(**extra: str) -> dict[str, str]:
+    """This environment (the session's ROS domain and all) with the repository's sources first on
+    PYTHONPATH, so that a child process imports the code pytest does (pytest.ini's pythonpath)."""
+    sources = [str(REPO / p) for p in ("sar_msgs_py", "sar_sim", "sar_agent", "tests")]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(sources + [env["PYTHONPATH"]] if env.get("PYTHONPATH") else sources)
+    env.update(extra)
+    return env
 
 
 def children(parent: int, *needles: str) -> list[int]:

@@ -555,7 +555,6 @@ def test_an_invalid_learner_parameter_fails_the_node_with_the_reason(tmp_path: P
     assert "gamma must be in [0, 1], got -0.5" in done.stderr, done.stderr[-4000:]
 
 
-
 def test_a_second_agent_on_a_busy_run_folder_exits_2_at_once(tmp_path: Path) -> None:
     """Two processes running one mode into one run folder would interleave its CSV and summary: the
     second one stops before its first episode, naming the folder and the lock."""
@@ -567,6 +566,7 @@ def test_a_second_agent_on_a_busy_run_folder_exits_2_at_once(tmp_path: Path) -> 
     assert done.returncode == 2, (done.returncode, done.stderr[-4000:])
     assert f"RunFolderBusy: another process is running random_2 in {run.output_dir}" in done.stderr, done.stderr[-4000:]
     assert not (run.output_dir / "random_2.csv").exists()
+
 
 def sim_parameters(node: Node) -> dict:
     service = f"/{names.SIM_NODE_NAME}"

@@ -6,7 +6,6 @@ Both update modes: synchronous, and async_update (gradient steps in a worker thr
 from __future__ import annotations
 
 import csv
-import os
 import signal
 import subprocess
 import sys
@@ -18,6 +17,7 @@ import numpy as np
 import pytest
 import torch
 import train_direct_script as script
+from procs import sources_env
 
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import DQNLearner
@@ -34,12 +34,7 @@ COMPARED = ("mode", "part", "episode", "steps", "success", "episode_return", "lo
 
 
 def script_env() -> dict[str, str]:
-    """The test session's environment (ROS domain and all), with the sources first on the path."""
-    sources = [str(REPO / p) for p in ("sar_msgs_py", "sar_sim", "sar_agent", "tests")]
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(sources + [env["PYTHONPATH"]] if env.get("PYTHONPATH") else sources)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
+    return sources_env(PYTHONUNBUFFERED="1")
 
 
 def command(output_dir: Path, update: str) -> list[str]:

@@ -2,17 +2,16 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from procs import sources_env
 
 from sar_agent.trainer import RunConfig, RunFiles, RunFolderBusy, Runner
 
-REPO = Path(__file__).resolve().parents[2]
 HOLDER = """
 import sys, time
 from pathlib import Path
@@ -49,13 +48,6 @@ def test_execute_refuses_a_busy_folder_before_touching_it(tmp_path: Path) -> Non
         with pytest.raises(RunFolderBusy):
             Runner(env=object(), run=run, dqn=None, log=lambda _line: None).execute()  # type: ignore[arg-type]
     assert not (tmp_path / "random_2.csv").exists()
-
-
-def sources_env() -> dict[str, str]:
-    sources = [str(REPO / p) for p in ("sar_msgs_py", "sar_sim", "sar_agent")]
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(sources + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
-    return env
 
 
 def test_a_killed_holder_leaves_no_stale_lock(tmp_path: Path) -> None:
