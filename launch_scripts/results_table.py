@@ -3,9 +3,12 @@
 
     .venv/bin/python launch_scripts/results_table.py runs/paper runs/paper_seed{1,2} runs/strong runs/strong_seed{1,2}
     .venv/bin/python launch_scripts/results_table.py --shifts runs/strong runs/strong_dr ...   # the shift suite
+    .venv/bin/python launch_scripts/results_table.py --shifts --split test runs/baseline runs/deploy ...
     .venv/bin/python launch_scripts/results_table.py --runs runs/strong ...   # every evaluation of every run
 
-Peers' evaluations in a run folder (benchmarks/peers.py: peer_sb3_dqn_eval_40_summary.json) get
+The suite's rows are every layout (other than the paper's) and every shift; a folder that holds
+``baseline_*`` summaries (``-p mode:=baseline``, the hand-written controller) gives the baseline's
+rows. Peers' evaluations in a run folder (benchmarks/peers.py: peer_sb3_dqn_eval_40_summary.json) get
 rows of their own beside the configuration's.
 
 A configuration is a run folder's name without its `_seedN` suffix (runs/strong_seed1 is `strong`,
@@ -26,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from sar_agent.tables import PAPER_TABLE2, PAPER_TRAINING_TIME, markdown, number, rate, table1_cells
+from sar_sim.arena import LAYOUTS, PAPER_LAYOUT
 from sar_sim.randomization import SHIFTS
 
 
@@ -113,6 +117,10 @@ def headline(runs: list[Run]) -> list[str]:
             body.append([f"peer `{peer}` at `{name}`'s env steps", rate(table["success_rate"]) if table else "-",
                          number(table["average_steps"]) if table else "-", mean, steps, str(seeds),
                          pooled(members, f"peer_{peer}_eval_100"), "-"])
+        if "baseline_40" in default.evaluations:
+            table = default.evaluations["baseline_40"]
+            body.append(["sar baseline controller (no learning)", rate(table["success_rate"]),
+                         number(table["average_steps"]), "-", "-", "-", pooled(members, "baseline_100"), "-"])
         if random_row is None and "random_40" in default.evaluations:
             table = default.evaluations["random_40"]
             random_row = ["sar random agent", rate(table["success_rate"]), number(table["average_steps"]), "-", "-",
@@ -120,15 +128,24 @@ def headline(runs: list[Run]) -> list[str]:
     return markdown(head, body + ([random_row] if random_row else []))
 
 
-def shift_table(runs: list[Run], episodes: int) -> list[str]:
-    """Per configuration: mean greedy success (and average steps) over seeds, nominal and per shift."""
-    conditions = ["", *SHIFTS]
+def _mode_of(members: list[Run]) -> str:
+    """eval, or baseline for a folder of the hand-written controller's evaluations."""
+    stems = [stem for run in members for stem in run.evaluations]
+    return "eval" if any(s.startswith("eval_") for s in stems) or not any(s.startswith("baseline_") for s in stems) \
+        else "baseline"
+
+
+def shift_table(runs: list[Run], episodes: int, split: str = "validation") -> list[str]:
+    """Per configuration: mean greedy success (and average steps) over seeds, nominal (the paper's
+    layout), per layout and per shift, on the split's arenas."""
+    conditions = ["", *(name for name in LAYOUTS if name != PAPER_LAYOUT), *SHIFTS]
     head = ["configuration", "seeds", *(c or "nominal" for c in conditions)]
     body = []
     for name, members in group(runs).items():
         cells, seeds = [], 0
+        prefix = f"{_mode_of(members)}_{episodes}" + ("_test" if split == "test" else "")
         for condition in conditions:
-            stem = f"eval_{episodes}" + (f"_{condition}" if condition else "")
+            stem = prefix + (f"_{condition}" if condition else "")
             mean, steps, count = mean_over_seeds(members, stem)
             seeds = max(seeds, count)
             cells.append("-" if count == 0 else f"{mean} / {steps}" + (f" ({count})" if count != seeds else ""))
@@ -161,15 +178,17 @@ def training_tables(runs: list[Run]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", nargs="+", type=Path, help="run folders (runs/<configuration>[_seedN])")
-    parser.add_argument("--shifts", action="store_true", help="the shift suite, on 40 and 100 arenas")
+    parser.add_argument("--shifts", action="store_true", help="the layouts and the shift suite, on 40 and 100 arenas")
+    parser.add_argument("--split", choices=("validation", "test"), default="validation",
+                        help="--shifts: the arenas (validation: seed 1 000 000's; test: the held-out split's)")
     parser.add_argument("--runs", dest="per_run", action="store_true", help="every evaluation of every run")
     parser.add_argument("--table1", action="store_true", help="each run's training table")
     args = parser.parse_args(argv)
     runs = [Run.read(folder) for folder in args.runs if folder.is_dir()]
     if args.shifts:
         for episodes in (40, 100):
-            print(f"Greedy success / average steps on the {episodes} held-out arenas, mean over seeds:\n")
-            print("\n".join(shift_table(runs, episodes)) + "\n")
+            print(f"Greedy success / average steps on the {episodes} {args.split} arenas, mean over seeds:\n")
+            print("\n".join(shift_table(runs, episodes, args.split)) + "\n")
     elif args.per_run:
         print("\n".join(run_rows(runs)))
     elif args.table1:

@@ -139,7 +139,7 @@ def new_launch_id() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("mode", choices=["train", "eval", "random"])
+    parser.add_argument("mode", choices=["train", "eval", "random", "baseline"])
     parser.add_argument("--output-dir", default="runs/default", help="the agent's run folder")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="an agent_node parameter (repeatable)")

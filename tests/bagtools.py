@@ -61,6 +61,7 @@ class EpisodeSpec:
     ret: float = 0.0
     loss: float = 0.0
     shift: str = ""  # the evaluation shift the episode ran under
+    layout: str = "paper"  # where its victim and robot were placed
 
 
 @dataclass
@@ -196,7 +197,8 @@ def episode_record(spec: EpisodeSpec, ns: int) -> DiagnosticArray:
               "steps": str(spec.steps), "success": "1" if spec.success else "0",
               "return": repr(spec.ret), "epsilon": repr(spec.epsilon), "loss": repr(spec.loss),
               "arena_seed": str(spec.arena_seed), "arena_index": str(spec.arena_seed % 5),
-              "steps_per_second": "123.4", "wall_time": "12.5", "shift": spec.shift, "robot": ""}
+              "steps_per_second": "123.4", "wall_time": "12.5", "shift": spec.shift, "robot": "",
+              "layout": spec.layout}
     assert tuple(values) == names.EPISODE_KEYS
     return _record(names.EPISODE_STATUS_NAME, values, ns)
 

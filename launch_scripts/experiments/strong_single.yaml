@@ -32,6 +32,7 @@ learner:
   validation_episodes: 0
   validation_from_part: 1
   randomization: ''
+  layout: ''
   aux_weight: 0.0
   encoder: small
   memory_size: 0

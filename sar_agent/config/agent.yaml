@@ -17,8 +17,10 @@ sar_agent:
     output_dir: runs/default
     seed: 0
     eval_seed: -1
+    split: validation  # eval_seed -1: validation (seed + 1000000) or test (seed 5000000) arenas
     eval_epsilon: 0.0
     shift: ""
+    layout: ""  # train: the learner's layout; otherwise one evaluation per listed layout ('' = paper)
     reach_distance: 0.15
     robots: ""  # several robots stepped by this learner: /robot0,/robot1 (sar_launch.py --robots N)
     round_episodes: 0

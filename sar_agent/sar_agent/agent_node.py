@@ -34,6 +34,11 @@ from sar_agent.task import TaskConfig
 from sar_agent.trainer import (
     EVAL_SEED_OFFSET,
     EVAL_STEP_LIMIT,
+    MODES,
+    TEST_ARENA_SEED,
+    TEST_SPLIT,
+    TRAIN,
+    VALIDATION_SPLIT,
     EpisodeRecord,
     RunConfig,
     RunFolderBusy,
@@ -44,9 +49,11 @@ from sar_msgs_py import names, qos
 from sar_msgs_py.conversions import seconds_to_time
 from sar_msgs_py.interrupts import InterruptOnce
 from sar_msgs_py.parameters import ParameterSpec, declare
+from sar_sim.arena import LAYOUTS, PAPER_LAYOUT
 from sar_sim.randomization import SHIFTS
 
 ALL_SHIFTS, NOMINAL = "all", "nominal"
+ALL_LAYOUTS = "all"
 EXIT_DONE, EXIT_FAILED, EXIT_NEEDS_USER, EXIT_INTERRUPTED = 0, 1, 2, 130
 # Failures a restart cannot cure: a parameter or checkpoint that does not fit, a file that cannot
 # be written, another graph on the ROS domain, another process running the same mode in the run folder.
@@ -78,6 +85,18 @@ def shift_list(value: str) -> list[str]:
     return names
 
 
+def layout_list(value: str) -> list[str]:
+    """-p layout: '' (the paper's), a layout, a comma-separated list, or ``all``: every layout, the
+    paper's first. One evaluation each (each with every shift of -p shift), in order."""
+    names = list(LAYOUTS) if value == ALL_LAYOUTS else [v.strip() for v in value.split(",")]
+    names = ["" if name == PAPER_LAYOUT else name for name in names]
+    unknown = [name for name in names if name and name not in LAYOUTS]
+    if unknown or len(set(names)) != len(names):
+        raise ValueError(f"layout must be '', {ALL_LAYOUTS}, or a list of distinct layouts of {', '.join(LAYOUTS)}, "
+                         f"got '{value}'")
+    return names
+
+
 STATUS_PERIOD_SEC = 1.0
 _RUN, _ENV, _SIM_PROFILE = RunConfig(), RosEnvConfig(), profile("sar_sim")
 # Every parameter of agent_node, in declaration order (docs/parameters.md is generated from these
@@ -85,7 +104,8 @@ _RUN, _ENV, _SIM_PROFILE = RunConfig(), RosEnvConfig(), profile("sar_sim")
 PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("robot_profile", "sar_sim", "whose topics and conventions: " + " | ".join(ROBOT_PROFILES)
                   + " (sets the defaults of " + ", ".join(PROFILE_KEYS) + ")"),
-    ParameterSpec("mode", _RUN.mode, "train | eval | random; exits " + "; ".join(
+    ParameterSpec("mode", _RUN.mode, " | ".join(MODES) + " (baseline: the hand-written camera-only "
+                  "controller); exits " + "; ".join(
         f"{code} when {meaning}" if code == EXIT_DONE else f"{code}: {meaning}"
         for code, meaning in EXIT_CODES.items())),
     ParameterSpec("preset", "paper", "learner preset: " + " | ".join(PRESETS)),
@@ -100,10 +120,16 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("checkpoint", "", "weights to evaluate; '' = output_dir/checkpoint.pt"),
     ParameterSpec("output_dir", "runs/default", "run folder: checkpoint, replay journal, CSV logs, summaries"),
     ParameterSpec("seed", _RUN.seed, "run seed: training arenas (seed, episode) and the learner", 0, 2**31 - 1),
-    ParameterSpec("eval_seed", _RUN.eval_seed, f"evaluation arenas; -1 = seed + {EVAL_SEED_OFFSET}", -1, 2**31 - 1),
+    ParameterSpec("eval_seed", _RUN.eval_seed, "evaluation arenas; -1 = the split's", -1, 2**31 - 1),
+    ParameterSpec("split", _RUN.split, f"evaluation arenas when eval_seed is -1: {VALIDATION_SPLIT} (seed + "
+                  f"{EVAL_SEED_OFFSET}, the arenas every preset was chosen on) | {TEST_SPLIT} (seed {TEST_ARENA_SEED}, "
+                  "held out from every choice)"),
     ParameterSpec("eval_epsilon", _RUN.eval_epsilon, "exploration in evaluation (0: greedy)", 0.0, 1.0),
     ParameterSpec("shift", "", "eval: the simulator's shift (" + " | ".join(SHIFTS) + "), a comma-separated list "
                   f"of them and '{NOMINAL}', or '{ALL_SHIFTS}' (nominal, then every shift): one evaluation each"),
+    ParameterSpec("layout", "", "where the victim and the robot go (" + " | ".join(LAYOUTS) + "; '' = "
+                  f"{PAPER_LAYOUT}): train: the learner's training layout instead of the preset's; otherwise a "
+                  f"layout, a comma-separated list or '{ALL_LAYOUTS}': one evaluation each, each with every shift"),
     ParameterSpec("robots", "", "namespaces of several robots stepped together by this one learner, comma-separated "
                   "(/robot0,/robot1) or a list; '' = one robot, in the node's own namespace", any_type=True),
     ParameterSpec("round_episodes", 0, "several robots: episodes handed out between two checkpoints (never across "
@@ -242,6 +268,10 @@ class AgentNode(Node):
         p = {spec.name: declare(self, spec, robot.get(spec.name)) for spec in PARAMETERS[1:]}
         learner = {spec.name: value for spec in LEARNER_OVERRIDES if (value := declare(self, spec)) != spec.default}
         shifts = shift_list(str(p["shift"]))
+        training = str(p["mode"]) == TRAIN
+        layouts = [str(p["layout"])] if training else layout_list(str(p["layout"]))
+        if training and p["layout"]:
+            learner["layout"] = str(p["layout"])  # the learner's field: its checkpoint says what it trained on
         self.reach_distance = float(p["reach_distance"])
         self.record_policy = RecordPolicy(mode="off" if p["record"] is False else str(p["record"]),
                                           frames_every=int(p["frames_every"]))
@@ -252,10 +282,12 @@ class AgentNode(Node):
                         eval_episodes=int(p["eval_episodes"]), max_steps=int(p["max_steps"]), seed=int(p["seed"]),
                         eval_seed=int(p["eval_seed"]), eval_epsilon=float(p["eval_epsilon"]),
                         output_dir=Path(p["output_dir"]), checkpoint=Path(p["checkpoint"]) if p["checkpoint"] else None,
-                        shift=shifts[0], reconnect_timeout=float(p["reconnect_timeout"]),
+                        shift=shifts[0], layout="" if training else layouts[0], split=str(p["split"]),
+                        reconnect_timeout=float(p["reconnect_timeout"]),
                         launch_id=str(p["launch_id"]), round_episodes=int(p["round_episodes"]))
         self.robot_namespaces = robot_list(p["robots"])
-        runs = [replace(run, shift=name) for name in shifts]
+        runs = [replace(run, layout=layout, shift=shift) for layout in ([""] if training else layouts)
+                for shift in shifts]
         env = RosEnvConfig(
             image_width=int(p["image_width"]), image_height=int(p["image_height"]), mode=str(p["control_mode"]),
             control_period=float(p["control_period"]), observation_timeout=float(p["observation_timeout"]),
@@ -274,7 +306,8 @@ class AgentNode(Node):
                                      "episodes_per_part": per_part, "epsilon_decay_episodes": per_part // 2,
                                      **learner}
         # One bag for the whole invocation; with several shifts its episodes say which they ran.
-        stem = replace(run, shift="").run_stem + "_shifts" if len(runs) > 1 else run.run_stem
+        suite = replace(run, shift="", layout=layouts[0] if len(layouts) == 1 and not training else "")
+        stem = suite.run_stem + "_shifts" if len(runs) > 1 else run.run_stem
         self.bag_folder = Path(p["bag_dir"]) if p["bag_dir"] else Path("bags") / run.output_dir.name / stem
         return runs, env, overrides
 
@@ -327,7 +360,7 @@ class AgentNode(Node):
                   "epsilon": f"{record.epsilon:.4f}", "loss": f"{record.loss:.6f}",
                   "arena_seed": record.arena_seed, "arena_index": record.arena_index,
                   "steps_per_second": f"{record.steps_per_second:.2f}", "wall_time": f"{record.wall_time:.3f}",
-                  "shift": record.shift, "robot": self._robot_label(record.robot)}
+                  "shift": record.shift, "robot": self._robot_label(record.robot), "layout": record.layout}
         stamp_ns = self.envs[record.robot].stamp_ns  # the episode's last observation
         msg = _status(names.EPISODE_STATUS_NAME, names.EPISODE_KEYS, values, stamp_ns)
         self._episode_messages[(record.mode, record.episode)] = msg
@@ -378,7 +411,8 @@ def report(runner: Runner, log: Any) -> None:
             for line in text(head, body):
                 log("  " + line)
             log(f"best.pt holds the weights of part {runner.best_validation['part']}")
-    label = runner.run.mode + (f", shift {runner.run.shift}" if runner.run.shift else "")
+    label = (runner.run.mode + (f", layout {runner.run.layout}" if runner.run.layout else "")
+             + (f", shift {runner.run.shift}" if runner.run.shift else ""))
     head, (cells,) = table2_cells([{"mode": label, **summarize(records)}])
     log(f"Table 2 ({label}): " + " | ".join(f"{h} {c}" for h, c in zip(head[1:], cells[1:])))
 

@@ -34,6 +34,7 @@ from torch import nn
 from sar_agent.checkpoint import generator_state, set_generator_state
 from sar_agent.replay import ReplayBatch, ReplayBuffer, ReplayJournal, SequenceBatch
 from sar_agent.task import AUX_TARGET_NAMES
+from sar_sim.arena import LAYOUTS
 from sar_sim.randomization import RANDOMIZATIONS
 
 STATE_FORMAT_VERSION = 1
@@ -120,6 +121,10 @@ class DQNConfig:
     # simulator is set up with: nothing by default). Not seen by the network; kept here so a
     # checkpoint says what it was trained on and a resumed run keeps it.
     randomization: str = ""
+    # Where the simulator puts the victim and the robot in this learner's training and validation
+    # episodes: a name of sar_sim.arena.LAYOUTS ('' = the paper's corners). Like randomization, not
+    # seen by the network: kept so a checkpoint says what it was trained on.
+    layout: str = ""
     # Weight of an auxiliary loss (0 = off): a third head on the encoder predicts, from the image
     # alone, where the victim is (task.victim_targets: bearing, distance, in the view cone) from the
     # simulator's ground truth, and its loss is added to the TD loss with this weight. Why: Mirowski
@@ -229,6 +234,8 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
     check(cfg.torch_threads >= 1, f"torch_threads must be >= 1, got {cfg.torch_threads}")
     check(cfg.randomization == "" or cfg.randomization in RANDOMIZATIONS,
           f"randomization must be '' or one of {', '.join(RANDOMIZATIONS)}, got {cfg.randomization!r}")
+    check(cfg.layout == "" or cfg.layout in LAYOUTS,
+          f"layout must be '' or one of {', '.join(LAYOUTS)}, got {cfg.layout!r}")
     check(math.isfinite(cfg.aux_weight) and cfg.aux_weight >= 0,
           f"aux_weight must be finite and >= 0, got {cfg.aux_weight}")
     check(cfg.encoder in ENCODERS, f"encoder must be one of {', '.join(ENCODERS)}, got {cfg.encoder!r}")

@@ -39,6 +39,21 @@ def appearance_options(options: dict[str, Any] | None) -> tuple[str, str]:
     return str(options.get("randomization", "")), str(options.get("shift", ""))
 
 
+def layout_option(options: dict[str, Any] | None) -> str:
+    """``options={"layout": name}``: where the episode's victim and robot go (sar_sim.arena.LAYOUTS;
+    '' = the simulator's own, the paper's unless it is set otherwise)."""
+    return str((options or {}).get("layout", ""))
+
+
+# The simulator's string parameters an episode's options set, in the order they are sent.
+ARENA_SETTINGS = ("layout", "randomization", "shift")
+
+
+def arena_settings(options: dict[str, Any] | None) -> tuple[str, str, str]:
+    """The episode's (layout, randomization, shift), '' for each one the options leave unset."""
+    return (layout_option(options), *appearance_options(options))
+
+
 def task_for_episode(task: TaskConfig, options: dict[str, Any] | None) -> TaskConfig:
     """``options={"max_steps": n}`` sets the episode's step limit (1000 training, 400 evaluation)."""
     if options and "max_steps" in options:
@@ -90,7 +105,7 @@ class DirectEnv(gym.Env):
               ) -> tuple[Observation, dict[str, Any]]:
         super().reset(seed=seed)
         arena_seed, arena_index = self._arenas.choose(seed, options)
-        layout = generate_arena(self.sim_config.arena, arena_seed, arena_index)
+        layout = generate_arena(self.sim_config.arena, arena_seed, arena_index, layout_option(options))
         randomization, shift = appearance_options(options)
         self._world.reset(layout, appearance_for(self.sim_config, arena_seed, arena_index,
                                                  randomization_named(randomization) if randomization else None,

@@ -33,7 +33,14 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from sar_agent.envs import ArenaSequence, SimulatorLost, appearance_options, observation_space, task_for_episode
+from sar_agent.envs import (
+    ARENA_SETTINGS,
+    ArenaSequence,
+    SimulatorLost,
+    arena_settings,
+    observation_space,
+    task_for_episode,
+)
 from sar_agent.task import ACTIONS, EpisodeTracker, TaskConfig
 from sar_msgs_py import epuck, names, qos
 from sar_msgs_py.conversions import (
@@ -252,7 +259,7 @@ class RosEnv(gym.Env):
         self._awaited_after_ns = -1
         self._awaited_from_ns = 0
         self._arena = (0, 0)
-        self._appearance_sent = ("", "")  # the simulator's randomization and shift as last set (its defaults)
+        self._settings_sent = ("", "", "")  # the simulator's layout, randomization and shift as last set (its defaults)
         self._waiting_for_ready = False
         self.stamp_ns = 0  # sim time of the latest observation returned (not in info: see DirectEnv)
         self._create_interfaces()
@@ -464,9 +471,9 @@ class RosEnv(gym.Env):
             self.node.get_logger().warn(f"{what}: no answer from {client.srv_name} in {SERVICE_RETRY_SEC} s, "
                                         "asking again", throttle_duration_sec=5.0)
 
-    def _select_arena(self, arena_seed: int, arena_index: int, appearance: tuple[str, str]) -> None:
-        """The simulator's seed and arena_index, and its randomization and shift when they change
-        (a simulator that never randomizes need not know those two)."""
+    def _select_arena(self, arena_seed: int, arena_index: int, settings: tuple[str, str, str]) -> None:
+        """The simulator's seed and arena_index, and its layout, randomization and shift when they
+        change (a simulator that only builds the paper's arenas need not know those three)."""
         def integer(name: str, value: int) -> ParameterMsg:
             return ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_INTEGER,
                                                                 integer_value=value))
@@ -475,14 +482,14 @@ class RosEnv(gym.Env):
             return ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING,
                                                                 string_value=value))
         parameters = [integer("seed", arena_seed), integer("arena_index", arena_index)]
-        parameters += [string(name, value) for name, value, sent in zip(("randomization", "shift"), appearance,
-                                                                         self._appearance_sent) if value != sent]
+        parameters += [string(name, value) for name, value, sent in zip(ARENA_SETTINGS, settings,
+                                                                         self._settings_sent) if value != sent]
         response = self._call(self._parameter_client, SetParameters.Request(parameters=parameters),
                               "choosing the arena")
         failures = [r.reason for r in response.results if not r.successful]
         if failures:
             raise RuntimeError(f"simulator refused the arena parameters: {failures}")
-        self._appearance_sent = appearance
+        self._settings_sent = settings
 
     # --- Gymnasium API ---------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -493,7 +500,7 @@ class RosEnv(gym.Env):
         if self.config.reset_mode == MANUAL_RESET_MODE:
             first_stamp = self._wait_for_manual_reset()
         else:
-            first_stamp = self._reset_simulator(appearance_options(options))
+            first_stamp = self._reset_simulator(arena_settings(options))
         observation = self._wait_for(lambda o: o.stamp_ns >= first_stamp, self.config.observation_timeout)
         if observation is None:
             raise SimulatorLost(f"no observation after reset within {self.config.observation_timeout} s")
@@ -565,13 +572,13 @@ class RosEnv(gym.Env):
         self._partial, self._latest = {}, None
         self._latest_pose, self._latest_victim = None, None
         self._newest_stamp_ns, self._newest_by_topic, self._clock_jump = -1, {}, ""
-        self._appearance_sent = ("", "")  # a new simulator starts with its defaults
+        self._settings_sent = ("", "", "")  # a new simulator starts with its defaults
         self._tracker = None
         self.counters["reconnects"] += 1
 
-    def _reset_simulator(self, appearance: tuple[str, str]) -> int:
+    def _reset_simulator(self, settings: tuple[str, str, str]) -> int:
         """Builds the chosen arena in sim_node; returns the stamp of its first observation."""
-        self._select_arena(*self._arena, appearance)
+        self._select_arena(*self._arena, settings)
         response = self._call(self._reset_client, Trigger.Request(), "reset")
         if not response.success:
             raise RuntimeError(f"simulator reset failed: {response.message}")

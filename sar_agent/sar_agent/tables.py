@@ -1,7 +1,8 @@
 """The paper's Table 1 and Table 2, and how sar prints them (pure): one implementation for the
 agent's log, ``bag_report`` and ``results_table``.
 
-An episode is anything with ``mode``, ``episode``, ``steps`` and ``success`` (``shift`` optional):
+An episode is anything with ``mode``, ``episode``, ``steps`` and ``success`` (``layout`` and
+``shift`` optional):
 the trainer's ``EpisodeRecord``, or ``bag_report``'s episode rebuilt from a bag.
 """
 
@@ -10,6 +11,8 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from typing import Any, Protocol
+
+from sar_sim.arena import PAPER_LAYOUT
 
 # Abdeh et al. 2021: Table 1 (success rate %, minimum steps per training part of 50 episodes) and
 # Table 2 (40 evaluation episodes); their random agent never reached the victim in 400 steps.
@@ -50,18 +53,27 @@ def table1(episodes: Iterable[Episode], episodes_per_part: int) -> list[dict[str
              **summarize(members)} for p, members in sorted(parts.items())]
 
 
+def _condition(e: Episode) -> tuple[str, str]:
+    """An episode's (layout, shift); older records without them: the paper's layout, nominal."""
+    return getattr(e, "layout", "") or PAPER_LAYOUT, getattr(e, "shift", "")
+
+
 def table2(episodes: Iterable[Episode]) -> list[dict[str, Any]]:
-    """Table 2: one row per non-training mode and shift ("eval" first, then "random", then any
-    other; nominal first, then the shifts in the order they ran)."""
+    """Table 2: one row per non-training mode, layout and shift ("eval" first, then "baseline", then
+    "random", then any other; the paper's layout first, then the layouts in the order they ran, and
+    in each the nominal row first, then the shifts in the order they ran)."""
     episodes = [e for e in episodes if e.mode != "train"]
-    order: dict[str, int] = {}
+    order: dict[tuple[str, str], int] = {}
     for e in episodes:
-        order.setdefault(getattr(e, "shift", ""), len(order))
-    keys = sorted({(e.mode, getattr(e, "shift", "")) for e in episodes},
-                  key=lambda k: ({"eval": 0, "random": 1}.get(k[0], 2), k[0], k[1] != "", order[k[1]]))
-    return [{"mode": mode, "shift": shift,
-             **summarize(e for e in episodes if (e.mode, getattr(e, "shift", "")) == (mode, shift))}
-            for mode, shift in keys]
+        layout, shift = _condition(e)
+        order.setdefault(("layout", layout), len(order))
+        order.setdefault(("shift", shift), len(order))
+    keys = sorted({(e.mode, *_condition(e)) for e in episodes},
+                  key=lambda k: ({"eval": 0, "baseline": 1, "random": 2}.get(k[0], 3), k[0], k[1] != PAPER_LAYOUT,
+                                 order[("layout", k[1])], k[2] != "", order[("shift", k[2])]))
+    return [{"mode": mode, "layout": layout, "shift": shift,
+             **summarize(e for e in episodes if (e.mode, *_condition(e)) == (mode, layout, shift))}
+            for mode, layout, shift in keys]
 
 
 def missing(value: Any) -> bool:
@@ -97,9 +109,11 @@ def table1_cells(rows: Sequence[dict[str, Any]], with_paper: bool = False) -> tu
 
 def table2_cells(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[str]]]:
     shifted = any(row.get("shift") for row in rows)
-    head = ["mode", *(["shift"] if shifted else []), "episodes", "success rate", "average steps",
-            "average steps (successes)", "minimum steps"]
-    body = [[row["mode"], *([row.get("shift") or "nominal"] if shifted else []), str(row["episodes"]),
+    laid_out = any(row.get("layout", PAPER_LAYOUT) not in ("", PAPER_LAYOUT) for row in rows)
+    head = ["mode", *(["layout"] if laid_out else []), *(["shift"] if shifted else []), "episodes", "success rate",
+            "average steps", "average steps (successes)", "minimum steps"]
+    body = [[row["mode"], *([row.get("layout") or PAPER_LAYOUT] if laid_out else []),
+             *([row.get("shift") or "nominal"] if shifted else []), str(row["episodes"]),
              rate(row["success_rate"]), number(row["average_steps"]), number(row.get("average_steps_successes")),
              number(row["minimum_steps"], 0)] for row in rows]
     return head, body

@@ -23,6 +23,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from sar_agent.atomic import write_text_atomically
+from sar_agent.baseline import VictimSeeker
 from sar_agent.checkpoint import (
     generator_state,
     load_checkpoint,
@@ -35,14 +36,20 @@ from sar_agent.envs import SimulatorLost
 from sar_agent.replay import ReplayJournal
 from sar_agent.tables import number, rate, summarize, table1
 from sar_agent.task import stalled, victim_targets
+from sar_sim.arena import LAYOUTS, PAPER_LAYOUT
 from sar_sim.randomization import SHIFTS
 
-TRAIN, EVAL, RANDOM = "train", "eval", "random"
+TRAIN, EVAL, RANDOM, BASELINE = "train", "eval", "random", "baseline"
+MODES = (TRAIN, EVAL, RANDOM, BASELINE)
+VALIDATION_SPLIT, TEST_SPLIT = "validation", "test"
 VALIDATE = "validate"  # the mode of validation episodes inside a training run
 CHECKPOINT_NAME = "checkpoint.pt"
 BEST_NAME = "best.pt"  # the weights that did best in validation (DQNConfig.validation_episodes)
 EVAL_SEED_OFFSET = 1_000_000  # evaluation arenas come from a seed training never uses
 VALIDATION_SEED_OFFSET = 2_000_000  # nor evaluation
+# The test split: arenas of a seed no configuration was chosen on (every preset was chosen on the
+# arenas of seed 1 000 000, the validation split). A shipped policy is reported on it once.
+TEST_ARENA_SEED = 5_000_000
 EVAL_STEP_LIMIT = 400  # the paper's evaluation episodes
 # Wall s between two attempts to run a broken episode again: doubling from the first to the longest.
 RECONNECT_FIRST_PAUSE_SEC, RECONNECT_LONGEST_PAUSE_SEC = 1.0, 30.0
@@ -66,7 +73,13 @@ class RunConfig:
     eval_epsilon: float = 0.0  # greedy evaluation, as in the paper
     output_dir: Path = Path("runs/default")
     checkpoint: Path | None = None  # weights to evaluate (eval mode); default: output_dir/checkpoint.pt
-    shift: str = ""  # eval / random: the simulator's evaluation shift (sar_sim.randomization.SHIFTS); '' = none
+    shift: str = ""  # eval / random / baseline: the simulator's shift (sar_sim.randomization.SHIFTS); '' = none
+    # eval / random / baseline: where the victim and the robot go (sar_sim.arena.LAYOUTS); '' = the
+    # paper's. Training episodes take the learner's own (DQNConfig.layout).
+    layout: str = ""
+    # eval / random / baseline, unless eval_seed is set: the arenas of the validation split (seed +
+    # 1 000 000, which the presets were chosen on) or of the test split (TEST_ARENA_SEED).
+    split: str = VALIDATION_SPLIT
     reconnect_timeout: float = 600.0  # wall s a run waits for a lost simulator (then it fails, resumable)
     # eval / random: an evaluation started again with the same launch_id (a supervisor's restart of
     # a dead agent) resumes where it stopped; '' = always from its first episode. Training always resumes.
@@ -77,11 +90,16 @@ class RunConfig:
     round_episodes: int = 0
 
     def __post_init__(self) -> None:
-        if self.mode not in (TRAIN, EVAL, RANDOM):
-            raise ValueError(f"mode must be one of train, eval, random; got '{self.mode}'")
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {', '.join(MODES)}; got '{self.mode}'")
         if self.shift and (self.mode == TRAIN or self.shift not in SHIFTS):
-            raise ValueError(f"shift must be '' or, in eval and random mode, one of {', '.join(SHIFTS)}; "
+            raise ValueError(f"shift must be '' or, outside train mode, one of {', '.join(SHIFTS)}; "
                              f"got '{self.shift}' in {self.mode} mode")
+        if self.layout and (self.mode == TRAIN or self.layout not in LAYOUTS):
+            raise ValueError(f"layout must be '' or, outside train mode, one of {', '.join(LAYOUTS)} (training "
+                             f"takes the learner's layout); got '{self.layout}' in {self.mode} mode")
+        if self.split not in (VALIDATION_SPLIT, TEST_SPLIT):
+            raise ValueError(f"split must be {VALIDATION_SPLIT} or {TEST_SPLIT}, got '{self.split}'")
         if (self.episodes < 0 or self.eval_episodes < 0 or self.episodes_per_part <= 0 or self.max_steps < 0
                 or self.round_episodes < 0):
             raise ValueError("episode counts, max_steps and round_episodes must be non-negative "
@@ -101,10 +119,11 @@ class RunConfig:
 
     @property
     def run_stem(self) -> str:
-        """Names this invocation's logs and bag: train, eval_40, eval_40_eps0.05, random_40.
+        """Names this invocation's logs and bag: train, eval_40, eval_40_eps0.05, random_40, baseline_40.
 
-        Evaluating weights other than the run's checkpoint.pt adds their name (eval_40_best), and a
-        shift its own (eval_40_dim_light).
+        Evaluating weights other than the run's checkpoint.pt adds their name (eval_40_best), the
+        test split "test" (eval_40_test), a layout other than the paper's its name (eval_40_swapped),
+        and a shift its own (eval_40_dim_light, eval_40_test_anywhere_grey_walls).
         """
         if self.mode == TRAIN:
             return TRAIN
@@ -113,13 +132,19 @@ class RunConfig:
             stem += f"_{self.checkpoint.stem}"
         if self.mode == EVAL and self.eval_epsilon > 0:
             stem += f"_eps{self.eval_epsilon:g}"
+        if self.split == TEST_SPLIT and self.eval_seed < 0:
+            stem += f"_{TEST_SPLIT}"
+        if self.layout and self.layout != PAPER_LAYOUT:
+            stem += f"_{self.layout}"
         return f"{stem}_{self.shift}" if self.shift else stem
 
     @property
     def arena_seed(self) -> int:
         if self.mode == TRAIN:
             return self.seed
-        return self.eval_seed if self.eval_seed >= 0 else self.seed + EVAL_SEED_OFFSET
+        if self.eval_seed >= 0:
+            return self.eval_seed
+        return TEST_ARENA_SEED if self.split == TEST_SPLIT else self.seed + EVAL_SEED_OFFSET
 
     @property
     def validation_seed(self) -> int:
@@ -191,6 +216,7 @@ class EpisodeRecord:
     final_distance: float
     shift: str = ""  # the simulator's evaluation shift ('' = none)
     robot: int = 0  # which of the run's robots ran it (the index in the agent's ``robots``)
+    layout: str = PAPER_LAYOUT  # where its victim and robot were placed (sar_sim.arena.LAYOUTS)
 
     @classmethod
     def from_dict(cls, row: dict[str, Any]) -> EpisodeRecord:
@@ -467,7 +493,9 @@ class Runner:
         self._down: dict[int, _Outage] = {}  # robots whose world was lost, by index
         self.files = RunFiles(self.run)
         self.selection = ModelSelection(self.dqn, self.run)
-        self.learner = DQNLearner(self.dqn) if self.run.mode != RANDOM else None
+        self.learner = DQNLearner(self.dqn) if self.run.mode in (TRAIN, EVAL) else None
+        # baseline: the hand-written camera-only controller, one per robot (it keeps a memory per episode).
+        self._seekers = [VictimSeeker() for _ in self.envs] if self.run.mode == BASELINE else []
         self._random_actions = np.random.default_rng(np.random.SeedSequence([self.run.seed, 7]))
         self.next_episode = 0
         self.elapsed_s = 0.0  # wall s of the rounds done (what a run took; several robots run episodes at once)
@@ -701,7 +729,7 @@ class Runner:
     def _epsilon(self, episode: int) -> float:
         if self.run.mode == TRAIN:
             return epsilon_at(episode, self.dqn)
-        return 1.0 if self.run.mode == RANDOM else self.run.eval_epsilon
+        return {RANDOM: 1.0, BASELINE: 0.0}.get(self.run.mode, self.run.eval_epsilon)
 
     def _stamp(self, robot: int, info: dict[str, Any]) -> int:
         """Sim time of the env's latest observation (an env attribute: info must not depend on history)."""
@@ -710,6 +738,10 @@ class Runner:
     def _choose_actions(self, runs: list[_Episode]) -> None:
         """The next action of each episode under way, in robot order: one forward pass for all of
         them (``DQNLearner.act_batch``), each robot drawing as if it acted alone."""
+        if self._seekers:
+            for run in runs:
+                run.action, run.q_values = self._seekers[run.robot].act(run.obs), []
+            return
         if self.learner is None:
             for run in runs:
                 run.action, run.q_values = int(self._random_actions.integers(self.envs[0].action_space.n)), []
@@ -760,11 +792,17 @@ class Runner:
     def _begin_episode(self, robot: int, episode: int, mode: str, arena_seed: int, step_limit: int) -> _Episode:
         training = mode == TRAIN
         epsilon = self._epsilon(episode) if mode == self.run.mode else 0.0  # validation is greedy
+        evaluating = mode in (EVAL, RANDOM, BASELINE)
         options = {"arena_seed": arena_seed, "arena_index": episode, "max_steps": step_limit,
+                   # Training and validation episodes are laid out as the learner's preset says; the
+                   # others as the run says ('' : the paper's).
+                   "layout": self.run.layout if evaluating else self.learner.cfg.layout,
                    # Training episodes are randomized as the learner's preset says; the others as the
                    # simulator itself is set up ('' : nominal unless its randomize.* say otherwise).
                    "randomization": self.learner.cfg.randomization if training else "",
-                   "shift": self.run.shift if mode in (EVAL, RANDOM) else ""}
+                   "shift": self.run.shift if evaluating else ""}
+        if self._seekers:
+            self._seekers[robot].reset()
         self.hooks.on_episode_start(mode, episode, robot)  # first, so a recorder sees the reset too
         obs, info = self.envs[robot].reset(options=options)
         frames = FrameStack(self.learner.cfg.frame_stack if self.learner else 1)
@@ -824,7 +862,7 @@ class Runner:
                              run.episode, run.steps, run.success, float(run.episode_return), run.epsilon,
                              float(np.mean(run.losses)) if run.losses else math.nan, run.arena_seed, run.episode,
                              run.steps / wall if wall > 0 else 0.0, wall, run.distance, run.options["shift"],
-                             run.robot)
+                             run.robot, run.options["layout"] or PAPER_LAYOUT)
 
     # --- validation (model selection) -----------------------------------------------------
     def _validate_if_due(self) -> bool:
@@ -887,10 +925,21 @@ class Runner:
                                       "elapsed_s": self.elapsed_s})
         self.files.write_log(self.records)
 
+    @property
+    def _split(self) -> str:
+        """Which arenas the run ran on: train, validation (seed 1 000 000's, the presets were chosen
+        on), test (TEST_ARENA_SEED's), or the seed it was given."""
+        if self.run.mode == TRAIN:
+            return TRAIN
+        seed = self.run.arena_seed
+        return {EVAL_SEED_OFFSET: VALIDATION_SPLIT, TEST_ARENA_SEED: TEST_SPLIT}.get(seed, f"seed {seed}")
+
     def write_summary(self, wall_time: float) -> dict[str, Any]:
         """The run's tables as JSON next to its CSV log (what README tables are made from)."""
-        summary = {"mode": self.run.mode, "preset": self.learner.cfg.preset if self.learner else "random",
-                   "arena_seed": self.run.arena_seed, "step_limit": self.run.step_limit, "shift": self.run.shift,
+        summary = {"mode": self.run.mode, "preset": self.learner.cfg.preset if self.learner else self.run.mode,
+                   "arena_seed": self.run.arena_seed, "split": self._split, "step_limit": self.run.step_limit,
+                   "layout": self.run.layout or (self.learner.cfg.layout if self.run.mode == TRAIN else "")
+                   or PAPER_LAYOUT, "shift": self.run.shift,
                    "wall_time_s": wall_time, "robots": len(self.envs), "table2": summarize(self.records),
                    "faults": self.faults}
         if self.run.mode == TRAIN:

@@ -61,6 +61,6 @@ STEP_KEYS = ("mode", "episode", "step", "action", "reward", "epsilon", "q_values
 EPISODE_STATUS_NAME = "sar_agent/episode"
 EPISODE_KEYS = (
     "mode", "part", "episode", "steps", "success", "return", "epsilon", "loss",
-    "arena_seed", "arena_index", "steps_per_second", "wall_time", "shift", "robot",
+    "arena_seed", "arena_index", "steps_per_second", "wall_time", "shift", "robot", "layout",
 )
 STATUS_NAME = "sar_agent/status"

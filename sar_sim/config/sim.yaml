@@ -16,7 +16,9 @@ sar_sim:
     physics_hz: 120
     dynamic_obstacles: false
     distinct_wall_colours: true
-    # Evaluation shift and named randomization for the next resets (the agent sets them); '' = none.
+    # Layout, named randomization and evaluation shift for the next resets (the agent sets them);
+    # '' = the paper's layout, no randomization, no shift.
+    layout: ""
     randomization: ""
     shift: ""
     # Domain randomization, drawn per arena from its own seed stream; these defaults are off.

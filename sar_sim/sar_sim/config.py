@@ -10,7 +10,8 @@ from sar_sim.randomization import RandomizationConfig
 
 @dataclass(frozen=True)
 class ArenaConfig:
-    """The paper's rescue arena: a 2 m x 2 m floor, 20 boxes, victim upper-left, agent lower-right."""
+    """The paper's rescue arena: a 2 m x 2 m floor, 20 boxes. Where the victim and the agent go is
+    the layout's (sar_sim.arena.LAYOUTS; the paper's: victim upper-left, agent lower-right)."""
 
     half_size: float = 1.0  # m; the floor spans [-half_size, half_size] on x and y
     wall_height: float = 0.1  # m, Webots RectangleArena default
@@ -18,8 +19,6 @@ class ArenaConfig:
     num_obstacles: int = 20
     obstacle_size: float = 0.1  # m, cube edge (Webots Box default)
     obstacle_sigma: float = 0.5  # m, obstacles at N(0, sigma) per axis (paper)
-    victim_region: tuple[float, float] = (-1.0, -0.5)  # m, uniform on x and y (paper)
-    agent_region: tuple[float, float] = (0.5, 1.0)  # m, uniform on x and y (paper)
     clearance: float = 0.01  # m, minimum gap between spawned objects and to the walls
     max_tries: int = 1000  # rejection-sampling attempts per object before giving up
 

@@ -175,6 +175,14 @@ SHIFTS: Mapping[str, Shift] = MappingProxyType({
     "pixel_noise": Shift("Gaussian pixel noise of std 10 grey levels (training: up to 4)", {"pixel_noise": 10.0}),
     "latency": Shift("commands reach the wheels 0.5 s late, one default control period (training: up to 0.15 s)",
                      {"latency": 0.5}),
+    # Not TinyRenderer's saturated red: a victim in an orange-red (a rescuer's jacket) and in a
+    # dark red, and rubble of another colour than the training's brown boxes.
+    "orange_victim": Shift("the victim orange-red (0.95, 0.4, 0.1) instead of red (0.9, 0.1, 0.1)",
+                           {"victim_rgba": (0.95, 0.4, 0.1, 1.0)}),
+    "dark_victim": Shift("the victim dark red (0.45, 0.05, 0.05), half the brightness of the training's",
+                         {"victim_rgba": (0.45, 0.05, 0.05, 1.0)}),
+    "grey_boxes": Shift("the boxes dark blue-grey (0.35, 0.37, 0.42) instead of brown (0.62, 0.45, 0.25)",
+                        {"obstacle_rgba": (0.35, 0.37, 0.42, 1.0)}),
     "hires": Shift("rendered at 640x480, the real e-puck2's camera, and area-resized (training: 1x or 2x)",
                    {"render_size": (640, 480)}),
 })

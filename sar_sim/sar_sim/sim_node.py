@@ -36,7 +36,7 @@ from sar_msgs_py.names import LOCKSTEP, REALTIME
 from sar_msgs_py.parameters import ParameterSpec, declare
 from sar_msgs_py.waiting import SubscriptionWaiter, WaiterOnlyGroup
 from sar_sim import ros_conversions as convert
-from sar_sim.arena import generate_arena
+from sar_sim.arena import LAYOUTS, generate_arena
 from sar_sim.camera import intrinsics
 from sar_sim.config import ArenaConfig, SimConfig
 from sar_sim.randomization import RANDOMIZATIONS, SHIFTS, RandomizationConfig
@@ -71,13 +71,15 @@ class SimNodeConfig:
 
 _SIM, _ARENA, _NODE, _RANDOM = SimConfig(), ArenaConfig(), SimNodeConfig(), RandomizationConfig()
 # Every parameter of sim_node (docs/parameters.md is generated from this table). Only seed,
-# arena_index, randomization and shift may change while it runs: the agent sets them before each
-# reset; the rest shape the world.
+# arena_index, layout, randomization and shift may change while it runs: the agent sets them before
+# each reset; the rest shape the world.
 PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("seed", 0, "arena sequence seed; arena k is a pure function of (seed, k)", 0, 2**31 - 1,
                   dynamic=True),
     ParameterSpec("arena_index", -1, "arena built by the next reset; -1 = the one after the last", -1, 2**31 - 1,
                   dynamic=True),
+    ParameterSpec("layout", "", "where the next resets put the victim and the robot (" + " | ".join(LAYOUTS)
+                  + "); '' = paper", dynamic=True),
     ParameterSpec("randomization", "", "named randomization for the next resets (" + " | ".join(RANDOMIZATIONS)
                   + "); '' = the randomize.* parameters", dynamic=True),
     ParameterSpec("shift", "", "evaluation shift for the next resets (" + " | ".join(SHIFTS) + "); '' = none",
@@ -172,7 +174,7 @@ class SimNode(Node):
         return sim_config, node_config
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        known = {"randomization": RANDOMIZATIONS, "shift": SHIFTS}
+        known = {"layout": LAYOUTS, "randomization": RANDOMIZATIONS, "shift": SHIFTS}
         for parameter in parameters:
             if parameter.name in ("seed", "arena_index") and parameter.type_ != Parameter.Type.INTEGER:
                 return SetParametersResult(successful=False, reason=f"{parameter.name} must be an integer")
@@ -265,7 +267,7 @@ class SimNode(Node):
         seed = int(self.get_parameter("seed").value)
         requested = int(self.get_parameter("arena_index").value)
         index = requested if requested >= 0 else self._next_arena_index
-        layout = generate_arena(self.sim_config.arena, seed, index)
+        layout = generate_arena(self.sim_config.arena, seed, index, str(self.get_parameter("layout").value))
         named = str(self.get_parameter("randomization").value)
         self._world.reset(layout, appearance_for(self.sim_config, seed, index,
                                                  RANDOMIZATIONS[named] if named else None,
@@ -323,7 +325,7 @@ class SimNode(Node):
         status = DiagnosticStatus(level=DiagnosticStatus.OK, name="sar_sim", message=self.node_config.mode)
         status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counters.items())]
         status.values.append(KeyValue(key="sim_time_ns", value=str(self._world.sim_time_ns)))
-        for name in ("randomization", "shift"):
+        for name in ("layout", "randomization", "shift"):
             status.values.append(KeyValue(key=name, value=str(self.get_parameter(name).value)))
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self._stamp()

@@ -173,10 +173,11 @@ def test_ros_env_passes_check_env_and_matches_direct_env(tmp_path: Path) -> None
             exact = RosEnv(add_node(context, executor, "wheel_probe"),
                            RosEnvConfig(command_topic=names.TOPIC_WHEEL_VELOCITIES))
             # Wheel speeds sent as they are: every step is the same bytes as in-process, nominal,
-            # randomized (the arena's appearance and its per-frame and per-command draws) and shifted;
-            # then nominal again (the env tells the simulator when its randomization and shift end).
-            appearances = [{}, {"randomization": "train"}, {"shift": "latency"}, {}]
-            for (seed, index), appearance in zip(ARENAS[:2] * 2, appearances):
+            # randomized (the arena's appearance and its per-frame and per-command draws), shifted and
+            # laid out otherwise; then nominal again (the env tells the simulator when each ends).
+            appearances = [{}, {"randomization": "train"}, {"shift": "latency"}, {"layout": "anywhere"},
+                           {"layout": "swapped", "shift": "orange_victim"}, {}]
+            for (seed, index), appearance in zip(ARENAS[:2] * 3, appearances):
                 options = {"arena_seed": seed, "arena_index": index, **appearance}
                 exact.reset(options=options)
                 direct.reset(options=options)
@@ -228,6 +229,36 @@ def test_paper_protocol_script_trains_validates_evaluates_and_runs_random(tmp_pa
         assert {int(r["arena_seed"]) for r in episodes} == {EVAL_SEED_OFFSET}  # held-out arenas
     assert {r["epsilon"] for r in csv_rows(out / "eval_2.csv")} == {"0.0"}  # greedy
     assert not list(out.glob("eval_40*")) and not list(out.glob("eval_100*"))
+
+
+def test_the_baseline_controller_runs_every_layout_and_shift_on_the_test_split(tmp_path: Path) -> None:
+    """mode baseline through sar_launch.py: one evaluation per layout and shift, on the test arenas,
+    each logged and summarized under its own name, and one bag whose Table 2 has a row for each."""
+    out = tmp_path / "baseline"
+    args = [sys.executable, str(LAUNCHER), "baseline", "--output-dir", str(out), "-p", "eval_episodes:=1",
+            "-p", "max_steps:=12", "-p", "layout:=all", "-p", "shift:=nominal,grey_boxes", "-p", "split:=test"]
+    log = tmp_path / "baseline.log"
+    with log.open("w") as handle:
+        done = subprocess.run(args, env=child_env(), stdout=handle, stderr=subprocess.STDOUT, timeout=240,
+                              cwd=tmp_path)
+    assert done.returncode == 0, tail(log)
+    conditions = [(layout, shift) for layout in ("paper", "swapped", "anywhere") for shift in ("", "grey_boxes")]
+    for layout, shift in conditions:
+        stem = "baseline_1_test" + "".join(f"_{part}" for part in (layout, shift) if part and part != "paper")
+        summary = json.loads((out / f"{stem}_summary.json").read_text())
+        assert (summary["mode"], summary["preset"], summary["split"]) == ("baseline", "baseline", "test")
+        assert (summary["layout"], summary["shift"]) == (layout, shift)
+        (row,) = csv_rows(out / f"{stem}.csv")
+        assert (row["layout"], row["shift"], row["epsilon"]) == (layout, shift, "0.0")
+        assert int(row["arena_seed"]) == 5_000_000 and 1 <= int(row["steps"]) <= 12
+    bags = "bags/baseline/baseline_1_test_shifts"
+    report = subprocess.run([str(Path(sys.executable).parent / "bag_report"), bags, "--out", str(tmp_path / "report"),
+                             "--no-animation"], env=child_env(), capture_output=True, text=True,
+                            timeout=120, cwd=tmp_path)
+    assert report.returncode == 0, report.stderr[-3000:]
+    rows = json.loads((tmp_path / "report" / "summary.json").read_text())["table2"]
+    assert [(r["mode"], r["layout"], r["shift"], r["episodes"]) for r in rows] == [
+        ("baseline", layout, shift, 1) for layout, shift in conditions]
 
 
 # --- (3) malformed input at the agent ------------------------------------------------------------

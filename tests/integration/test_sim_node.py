@@ -51,7 +51,7 @@ OBSERVATION = ("image_raw", "camera_info", "odom", "victim_pose", "clock")
 TYPES = {"image_raw": Image, "camera_info": CameraInfo, "odom": Odometry, "victim_pose": PoseStamped}
 # Declared by rclpy itself on every node, not by sim_node.
 RCLPY_PARAMETERS = {"use_sim_time", "start_type_description_service"}
-DYNAMIC = {"seed", "arena_index", "randomization", "shift"}
+DYNAMIC = {"seed", "arena_index", "layout", "randomization", "shift"}
 STEP_TIMEOUT = 10.0  # s of wall time for anything that normally takes milliseconds
 
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from sar_msgs_py import epuck
-from sar_sim.arena import ArenaLayout, arena_rng, generate_arena
+from sar_sim.arena import LAYOUTS, ArenaLayout, Layout, arena_rng, generate_arena
 from sar_sim.config import ArenaConfig
 
 CFG = ArenaConfig()
@@ -135,3 +135,57 @@ def test_impossible_arena_raises_instead_of_looping() -> None:
     crowded = ArenaConfig(num_obstacles=200, max_tries=50)
     with pytest.raises(RuntimeError, match="could not place"):
         generate_arena(crowded, 0, 0)
+
+
+# -- layouts: where the victim and the robot go ------------------------------------------------
+
+
+def test_the_paper_layout_is_the_default_and_draws_as_before() -> None:
+    """Naming the paper's layout changes nothing: every arena of every seed is the one it always was
+    (tests/unit/test_world.py and the shipped policies' results depend on these draws)."""
+    for seed, index in ((0, 0), (1_000_000, 7), (12345, 99)):
+        assert generate_arena(CFG, seed, index, "paper") == generate_arena(CFG, seed, index)
+        assert generate_arena(CFG, seed, index, "") == generate_arena(CFG, seed, index)
+    first = generate_arena(CFG, 0, 0)
+    assert first.layout == "paper"
+    assert first.victim_xy == (-0.5285312235585603, -0.841831423807251)  # as before layouts were data
+
+
+def test_swapped_exchanges_the_corners() -> None:
+    arenas = [generate_arena(CFG, seed, index, "swapped") for seed in (0, 3) for index in range(100)]
+    victims = np.array([a.victim_xy for a in arenas])
+    agents = np.array([a.agent_xy for a in arenas])
+    assert victims.min() >= 0.5 and victims.max() <= 1.0
+    assert agents.min() >= -1.0 and agents.max() <= -0.5
+    assert all(a.layout == "swapped" for a in arenas)
+
+
+def test_anywhere_spreads_victim_and_robot_over_the_floor_at_least_a_metre_apart() -> None:
+    arenas = [generate_arena(CFG, seed, index, "anywhere") for seed in (0, 3) for index in range(200)]
+    victims = np.array([a.victim_xy for a in arenas])
+    agents = np.array([a.agent_xy for a in arenas])
+    assert min(a.distance_to_victim() for a in arenas) >= 1.0
+    for points in (victims, agents):
+        assert np.abs(points).max() <= CFG.half_size - ROBOT_RADIUS - CFG.clearance
+        # Every quadrant of the floor holds victims and starts: no corner tells where the victim is.
+        quadrants = {(bool(x > 0), bool(y > 0)) for x, y in points}
+        assert len(quadrants) == 4
+        assert np.abs(points.mean(axis=0)).max() < 0.12
+    # Rejection keeps an arena a pure function of (seed, index, layout), whatever was drawn before.
+    assert generate_arena(CFG, 3, 17, "anywhere") == arenas[200 + 17]
+    for arena in arenas:
+        for (x1, y1, r1), (x2, y2, r2) in itertools.combinations(_circles(arena), 2):
+            assert math.hypot(x1 - x2, y1 - y2) > r1 + r2 + CFG.clearance
+
+
+def test_layouts_are_data_and_refuse_nonsense() -> None:
+    assert list(LAYOUTS) == ["paper", "swapped", "anywhere"]
+    assert all(layout.description for layout in LAYOUTS.values())
+    with pytest.raises(TypeError):
+        LAYOUTS["mine"] = LAYOUTS["paper"]  # type: ignore[index]
+    with pytest.raises(ValueError, match="unknown layout 'middle'; known: paper, swapped, anywhere"):
+        generate_arena(CFG, 0, 0, "middle")
+    with pytest.raises(ValueError, match="victim_region"):
+        Layout("bad", victim_region=(0.5, 0.2), agent_region=(0.0, 1.0))
+    with pytest.raises(ValueError, match="min_distance"):
+        Layout("bad", victim_region=(-1.0, 1.0), agent_region=(-1.0, 1.0), min_distance=3.0)

@@ -171,3 +171,19 @@ def test_table2_has_one_row_per_shift_in_the_order_run(tmp_path: Path) -> None:
     assert rows[1]["average_steps"] == (10 + 30 + 12 + 13) / 4
     table = "\n".join(lines)
     assert "shift" in table and "nominal" in table and "dim_light" in table
+
+
+def test_table2_has_one_row_per_layout_and_shift(tmp_path: Path) -> None:
+    """An evaluation with layout:=all and a shift records every condition into one bag: Table 2 has a
+    row for each, the paper's layout first; the figures' titles say the condition."""
+    specs = [bagtools.EpisodeSpec("baseline", 0, k, steps=20 + k, success=k != 1, epsilon=0.0, arena_seed=k,
+                                  layout=layout, shift=shift)
+             for layout in ("paper", "swapped", "anywhere") for shift in ("", "grey_boxes") for k in range(3)]
+    run = bagtools.write_run(tmp_path / "layouts", specs)
+    summary, lines = report.build(run.folder, tmp_path / "out", report.ReportConfig(episodes_per_part=4))
+    rows = summary["table2"]
+    conditions = [(layout, shift) for layout in ("paper", "swapped", "anywhere") for shift in ("", "grey_boxes")]
+    assert [(r["mode"], r["layout"], r["shift"], r["episodes"], r["successes"]) for r in rows] == [
+        ("baseline", layout, shift, 3, 2) for layout, shift in conditions]
+    table = "\n".join(lines)
+    assert "layout" in table and "swapped" in table and "grey_boxes" in table

@@ -97,3 +97,14 @@ def test_shift_lists_name_one_evaluation_each() -> None:
     for bad in ("fog", "hires,hires", "nominal,,latency"):
         with pytest.raises(ValueError, match="shift must be"):
             shift_list(bad)
+
+
+def test_layout_lists_name_one_evaluation_each() -> None:
+    from sar_agent.agent_node import layout_list
+
+    assert layout_list("") == [""] and layout_list("paper") == [""] and layout_list("swapped") == ["swapped"]
+    assert layout_list("all") == ["", "swapped", "anywhere"]
+    assert layout_list("anywhere, paper") == ["anywhere", ""]
+    for bad in ("middle", "swapped,swapped", "paper,"):
+        with pytest.raises(ValueError, match="layout must be"):
+            layout_list(bad)

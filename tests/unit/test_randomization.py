@@ -16,6 +16,7 @@ from sar_sim.randomization import (
     NOMINAL,
     RANDOMIZATIONS,
     SHIFTS,
+    VICTIM_RGBA,
     Appearance,
     Lighting,
     RandomizationConfig,
@@ -263,6 +264,21 @@ def test_direct_env_takes_randomization_and_shift_from_the_reset_options() -> No
         env.close()
 
 
-def test_the_shift_suite_holds_six_described_conditions() -> None:
-    assert set(SHIFTS) == {"grey_walls", "dim_light", "side_light", "pixel_noise", "latency", "hires"}
+def test_the_shift_suite_holds_nine_described_conditions() -> None:
+    assert list(SHIFTS) == ["grey_walls", "dim_light", "side_light", "pixel_noise", "latency", "orange_victim",
+                            "dark_victim", "grey_boxes", "hires"]
     assert all(shift.description for shift in SHIFTS.values())
+
+
+def test_the_victim_and_box_shifts_recolour_only_their_surface() -> None:
+    """orange_victim and dark_victim change the victim alone, grey_boxes the boxes alone."""
+    for name, changed in (("orange_victim", "victim_rgba"), ("dark_victim", "victim_rgba"),
+                          ("grey_boxes", "obstacle_rgba")):
+        shifted = apply_shift(NOMINAL, name)
+        assert getattr(shifted, changed) != getattr(NOMINAL, changed)
+        assert replace(shifted, **{changed: getattr(NOMINAL, changed)}) == NOMINAL, name
+    victim_red = np.asarray(VICTIM_RGBA[:3])
+    for name in ("orange_victim", "dark_victim"):
+        victim = np.asarray(apply_shift(NOMINAL, name).victim_rgba[:3])
+        assert np.abs(victim - victim_red).max() >= 0.3  # not TinyRenderer's red any more
+        assert victim[0] > 2 * victim[1:].max() or victim[0] > victim[1] > victim[2]  # still a red-orange hue

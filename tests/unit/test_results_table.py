@@ -45,10 +45,19 @@ def test_the_shift_table_means_each_condition_over_seeds(tmp_path: Path) -> None
         write_eval(tmp_path / run, "eval_40_dim_light", 40, base - 0.1, 120.0)
     write_eval(tmp_path / "strong_dr", "eval_40_hires", 40, 0.75, 130.0)  # one seed only: marked
     runs = [results_table.Run.read(tmp_path / n) for n in ("strong_dr", "strong_dr_seed1")]
-    (row,) = results_table.shift_table(runs, 40)[2:]
+    head, _, row = results_table.shift_table(runs, 40)
+    assert head.strip("| ").split(" | ")[2:6] == ["nominal", "swapped", "anywhere", "grey_walls"]
     cells = row.strip("| ").split(" | ")
-    assert cells[:4] == ["`strong_dr`", "2", "85 % / 100.00", "-"]  # nominal, grey_walls (none)
-    assert cells[4] == "75 % / 120.00" and cells[-1] == "75 % / 130.00 (1)"
+    assert cells[:6] == ["`strong_dr`", "2", "85 % / 100.00", "-", "-", "-"]  # nominal, then none of these
+    assert cells[6] == "75 % / 120.00" and cells[-1] == "75 % / 130.00 (1)"
+
+
+def test_the_suite_table_reads_the_test_split_and_the_baseline_s_folder(tmp_path: Path) -> None:
+    write_eval(tmp_path / "baseline", "baseline_40_test", 40, 0.75, 150.0)
+    write_eval(tmp_path / "baseline", "baseline_40_test_anywhere", 40, 0.8, 140.0)
+    write_eval(tmp_path / "baseline", "baseline_40", 40, 0.5, 200.0)  # validation: not in the test table
+    (row,) = results_table.shift_table([results_table.Run.read(tmp_path / "baseline")], 40, "test")[2:]
+    assert row.strip("| ").split(" | ")[:5] == ["`baseline`", "1", "75 % / 150.00", "-", "80 % / 140.00"]
 
 
 def test_rates_show_the_decimal_they_take(tmp_path: Path) -> None:

@@ -92,7 +92,7 @@ def test_two_robots_run_the_same_episodes_twice_and_learn_from_every_step(tmp_pa
     assert {s.robot for s in hooks.steps} == {0, 1}
     # One replay, one learner: every env step of both robots went in, the preset's ratio per step.
     assert first.learner.env_steps == sum(r.steps for r in first.records) == len(hooks.steps)
-    assert (tmp_path / "a" / "episodes.csv").read_text().splitlines()[0].endswith(",robot")
+    assert (tmp_path / "a" / "episodes.csv").read_text().splitlines()[0].endswith(",robot,layout")
     # The run's wall time is the rounds', less than its episodes' (two ran at once) added up.
     summary = json.loads((tmp_path / "a" / "episodes_summary.json").read_text())
     assert summary["robots"] == 2 and 0 < summary["wall_time_s"] < sum(r.wall_time for r in first.records)

@@ -22,6 +22,7 @@ from sar_agent.task import victim_targets
 from sar_agent.trainer import (
     CHECKPOINT_NAME,
     EVAL_SEED_OFFSET,
+    TEST_ARENA_SEED,
     EpisodeRecord,
     NoHooks,
     RunConfig,
@@ -281,7 +282,7 @@ def test_eval_defaults_to_400_steps_and_offset_seed(trained: dict[str, Any], tmp
     finally:
         env.close()
     assert env.options_seen == [{"arena_seed": 5 + EVAL_SEED_OFFSET, "arena_index": 0, "max_steps": 400,
-                                 "randomization": "", "shift": ""}]
+                                 "layout": "", "randomization": "", "shift": ""}]
     assert records[0].arena_seed == 5 + EVAL_SEED_OFFSET
     assert json.loads((tmp_path / "eval_1_summary.json").read_text())["step_limit"] == 400
 
@@ -501,6 +502,71 @@ def test_training_episodes_take_the_presets_randomization_and_never_a_shift(tmp_
     finally:
         env.close()
     assert [(o["randomization"], o["shift"]) for o in env.options_seen] == [("train", ""), ("train", "")]
+
+
+# --- layouts, the test split and the baseline controller -----------------------------------------
+def test_a_layout_on_the_test_split_is_named_logged_and_summarized(trained: dict[str, Any], tmp_path: Path) -> None:
+    env = SpyEnv(cap=3)
+    run = RunConfig(mode="eval", eval_episodes=2, output_dir=tmp_path, checkpoint=trained["out"] / CHECKPOINT_NAME,
+                    layout="swapped", shift="grey_walls", split="test")
+    assert run.run_stem == "eval_2_test_swapped_grey_walls" and run.arena_seed == TEST_ARENA_SEED
+    try:
+        records = Runner(env, run, tiny_dqn(), log=lambda _line: None).execute()
+    finally:
+        env.close()
+    assert [(o["arena_seed"], o["layout"], o["shift"]) for o in env.options_seen] == [
+        (TEST_ARENA_SEED, "swapped", "grey_walls")] * 2
+    assert [(r.layout, r.shift) for r in records] == [("swapped", "grey_walls")] * 2
+    with (tmp_path / "eval_2_test_swapped_grey_walls.csv").open() as handle:
+        assert [row["layout"] for row in csv.DictReader(handle)] == ["swapped", "swapped"]
+    summary = json.loads((tmp_path / "eval_2_test_swapped_grey_walls_summary.json").read_text())
+    assert (summary["split"], summary["layout"], summary["arena_seed"]) == ("test", "swapped", TEST_ARENA_SEED)
+    # The validation split is the default, and the paper's layout names nothing.
+    assert RunConfig(mode="eval", eval_episodes=40, layout="paper").run_stem == "eval_40"
+    assert RunConfig(mode="eval", split="test", eval_seed=9).arena_seed == 9
+
+
+def test_training_episodes_take_the_learners_layout(tmp_path: Path) -> None:
+    env = SpyEnv(cap=3)
+    try:
+        records = Runner(env, train_run(tmp_path, episodes=2), tiny_dqn("strong", layout="anywhere"),
+                         log=lambda _line: None).execute()
+    finally:
+        env.close()
+    assert [o["layout"] for o in env.options_seen] == ["anywhere", "anywhere"]
+    assert [r.layout for r in records] == ["anywhere", "anywhere"]
+    assert json.loads((tmp_path / "episodes_summary.json").read_text())["layout"] == "anywhere"
+
+
+@pytest.mark.parametrize("fields, message", [({"mode": "train", "layout": "swapped"}, "layout must be"),
+                                             ({"mode": "eval", "layout": "middle"}, "layout must be"),
+                                             ({"mode": "eval", "split": "dev"}, "split must be")])
+def test_a_layout_only_goes_with_evaluation_and_must_exist(fields: dict[str, str], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        RunConfig(**fields)
+
+
+def test_baseline_mode_drives_with_the_controller_and_needs_no_checkpoint(tmp_path: Path) -> None:
+    def run_baseline(folder: Path) -> list[EpisodeRecord]:
+        env = SpyEnv()
+        try:
+            runner = Runner(env, RunConfig(mode="baseline", eval_episodes=2, max_steps=15, output_dir=folder,
+                                           layout="anywhere"), tiny_dqn(), hooks=hooks, log=lambda _line: None)
+            assert runner.learner is None
+            return runner.execute()
+        finally:
+            env.close()
+
+    hooks = StepLog()
+    records = run_baseline(tmp_path / "a")
+    assert [(r.mode, r.epsilon, r.layout) for r in records] == [("baseline", 0.0, "anywhere")] * 2
+    assert all(step.q_values == [] and step.epsilon == 0.0 for step in hooks.steps)
+    assert len({step.action for step in hooks.steps}) >= 2  # it steers, not one fixed action
+    assert not (tmp_path / "a" / CHECKPOINT_NAME).exists()
+    summary = json.loads((tmp_path / "a" / "baseline_2_anywhere_summary.json").read_text())
+    assert summary["preset"] == "baseline" and summary["split"] == "validation"
+    # A pure function of the frames: the same arenas give the same episodes.
+    assert comparable(run_baseline(tmp_path / "b")) == comparable(records)
 
 
 @pytest.mark.parametrize("mode, shift", [("train", "dim_light"), ("eval", "fog")])

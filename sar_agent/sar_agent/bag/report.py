@@ -43,6 +43,7 @@ from matplotlib.transforms import Affine2D  # noqa: E402
 from sar_agent.tables import markdown, table1, table1_cells, table2, table2_cells, text  # noqa: E402
 from sar_msgs_py import names  # noqa: E402
 from sar_msgs_py.images import ImageDecodeError, decode, decode_compressed  # noqa: E402
+from sar_sim.arena import PAPER_LAYOUT  # noqa: E402
 
 from .common import BagError, topic_matches  # noqa: E402
 from .reader import BagMessage, ReadReport, bag_topics, read_messages  # noqa: E402
@@ -87,11 +88,15 @@ class Episode:
     image_count: int = 0
     step_count: int = 0  # agent/step records in the range
     shift: str = ""  # the evaluation shift it ran under ('' = none)
+    layout: str = PAPER_LAYOUT  # where its victim and robot were placed (bags before layouts: the paper's)
+
+    def condition(self) -> str:
+        """' swapped dim_light': the layout (unless the paper's) and the shift it ran under."""
+        return "".join(f" {part}" for part in (self.layout if self.layout != PAPER_LAYOUT else "", self.shift) if part)
 
     def label(self) -> str:
         result = "success" if self.success else "failed"
-        shift = f" {self.shift}" if self.shift else ""
-        return f"{self.mode}{shift} ep {self.episode} ({result}, {self.steps} steps)"
+        return f"{self.mode}{self.condition()} ep {self.episode} ({result}, {self.steps} steps)"
 
 
 @dataclass(frozen=True)
@@ -147,7 +152,7 @@ def _episode(values: dict[str, str], msg: Any, log_time: int) -> Episode:
         epsilon=_num(values, "epsilon", float), ret=_num(values, "return", float),
         loss=_num(values, "loss", float), arena_seed=_num(values, "arena_seed", int),
         arena_index=_num(values, "arena_index", int), stamp_ns=stamp, end_ns=log_time,
-        start_ns=-1, shift=values.get("shift", ""),
+        start_ns=-1, shift=values.get("shift", ""), layout=values.get("layout", "") or PAPER_LAYOUT,
     )
 
 
@@ -394,8 +399,9 @@ def plot_paths(path: str | Path, data: RunData, out: Path, panels: int = 10) -> 
         ax.plot(xy[:, 0], xy[:, 1], color=color, linewidth=1.4, zorder=3)
         ax.plot(*xy[0], "o", color="black", markersize=3, zorder=4)
         ax.set(xlim=(-1.05, 1.05), ylim=(-1.05, 1.05), aspect="equal", xticks=[], yticks=[])
-        shift = f", {ep.shift}" if ep.shift else ""
-        ax.set_title(f"{'reached' if ep.success else 'failed'} in {ep.steps} steps{shift}", fontsize=8, color=color)
+        condition = ep.condition().strip().replace(" ", ", ")
+        ax.set_title(f"{'reached' if ep.success else 'failed'} in {ep.steps} steps" + (f", {condition}" if condition
+                     else ""), fontsize=8, color=color)
     reached = sum(1 for e in evaluations if e.success)
     fig.suptitle(f"{reached} of {len(evaluations)} {picks[0].mode} episodes reached the victim (red disc); "
                  "paths from the start (black dot)", fontsize=9)
