@@ -38,3 +38,7 @@ learner:
   memory_size: 0
   sequence_length: 8
   burn_in: 4
+  demo_episodes: 0
+  demo_margin: 0.8
+  demo_weight: 1.0
+  demo_pretrain_steps: 0

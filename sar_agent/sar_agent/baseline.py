@@ -111,8 +111,9 @@ class VictimSeeker:
         self._since_seen = 10**6  # steps since the victim was last seen
         self._victim_nearest = True  # nothing seen in front of the victim
         self._spin_left = self.config.spin_turns  # start with a look around
-        self._spin_depths: list[float] = []  # centre free run seen after each turn of the spin
-        self._head_turns = 0  # turns still to make towards the spin's deepest floor
+        self._spin_depths: list[float] = []  # openness (free rows) seen at each turn of the spin
+        self._spin_headings: list[float] = []  # and the dead-reckoned heading it was seen at
+        self._head_turns = 0  # turns still to make towards the heading the spin chose
         self._wander_left = 0
         self._escape_left = 0
         self._turn_side = TURN_LEFT  # committed side of an obstacle turn (no flip-flop)
@@ -125,7 +126,6 @@ class VictimSeeker:
         self._trail = np.zeros(2)  # sum of the visited positions
         self._trail_count = 0
         self._goal_heading = 0.0
-        self._spin_headings: list[float] = []
         self.last_state = "reset"
 
     def act(self, frame: np.ndarray) -> int:
@@ -140,8 +140,9 @@ class VictimSeeker:
         return action
 
     def _dead_reckon(self, action: int, stuck: bool) -> None:
+        """Where the commands should have taken the robot (not while it is stuck)."""
         if not stuck and self._still == 0:
-            x, y, th = self._pose
+            th = self._pose[2]
             self._pose[:2] += _STEP_METRES[action] * np.array([np.cos(th), np.sin(th)])
             self._pose[2] = _wrap(th + _STEP_TURN[action])
         self._trail += self._pose[:2]
@@ -197,8 +198,7 @@ class VictimSeeker:
         return self._state("wander", self._drive(free))
 
     def _spin(self, free: np.ndarray) -> int:
-        """One turn of the look-around; after the last, aim at the deepest free floor seen, away
-        from where the robot came from (the half-turn of the spin)."""
+        """One turn of the look-around, noting how open each heading is; the last one picks where to go."""
         self._spin_depths.append(float(self._centre(free)) + 0.5 * float(free.mean()))
         self._spin_headings.append(float(self._pose[2]))
         self._spin_left -= 1

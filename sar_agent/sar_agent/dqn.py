@@ -147,6 +147,25 @@ class DQNConfig:
     memory_size: int = 0
     sequence_length: int = 8
     burn_in: int = 4
+    # Demonstrations from the baseline controller (DQfD, Hester et al. 2018): the first demo_episodes
+    # training episodes are driven by sar_agent.baseline.VictimSeeker instead of epsilon-greedy, and
+    # their transitions stay in replay for good, flagged. Why: epsilon-greedy rarely reaches the
+    # victim in the first episodes of a run, so early replay holds few successes to learn from; the
+    # controller reaches it from the camera alone. 0 = off (the paper).
+    demo_episodes: int = 0
+    # The large margin l(a_E, a) of DQfD's supervised loss J_E = max_a [Q(s,a) + l(a_E,a)] - Q(s,a_E)
+    # (0 for the demonstrated action a_E): the demonstrated action must beat the others by this much,
+    # or the loss pushes it up. Why: TD alone ranks actions the demonstrations never took arbitrarily,
+    # and greedy acting would pick them. Hester et al.'s 0.8.
+    demo_margin: float = 0.8
+    # lambda of J_E: it is averaged over the demonstration samples of each batch (0 when a batch holds
+    # none) and added to the TD loss with this weight; Hester et al.'s 1.0.
+    demo_weight: float = 1.0
+    # Gradient steps on replay (then only demonstrations) right after the last demonstration episode,
+    # before the learner acts: DQfD's pre-training, so the first greedy episodes start from a policy
+    # that imitates the controller instead of from random weights. The target net is copied every
+    # target_update_interval // train_frequency of them, the ratio of updates to copies of training.
+    demo_pretrain_steps: int = 0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -244,9 +263,21 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
     check(isinstance(cfg.sequence_length, int) and cfg.sequence_length >= 1,
           f"sequence_length must be an int >= 1, got {cfg.sequence_length!r}")
     check(isinstance(cfg.burn_in, int) and cfg.burn_in >= 0, f"burn_in must be an int >= 0, got {cfg.burn_in!r}")
+    check(isinstance(cfg.demo_episodes, int) and cfg.demo_episodes >= 0,
+          f"demo_episodes must be an int >= 0, got {cfg.demo_episodes!r}")
+    check(math.isfinite(cfg.demo_margin) and cfg.demo_margin >= 0,
+          f"demo_margin must be finite and >= 0, got {cfg.demo_margin}")
+    check(math.isfinite(cfg.demo_weight) and cfg.demo_weight >= 0,
+          f"demo_weight must be finite and >= 0, got {cfg.demo_weight}")
+    check(isinstance(cfg.demo_pretrain_steps, int) and cfg.demo_pretrain_steps >= 0,
+          f"demo_pretrain_steps must be an int >= 0, got {cfg.demo_pretrain_steps!r}")
+    check(cfg.demo_pretrain_steps == 0 or cfg.demo_episodes > 0,
+          "demo_pretrain_steps must be 0 without demonstrations (demo_episodes = 0): there is nothing to pre-train on")
     if cfg.memory_size:  # what the recurrent path does not implement
         check(cfg.aux_weight == 0, "aux_weight must be 0 with memory_size > 0 (no auxiliary head on a recurrent net)")
         check(cfg.augment_shift == 0, "augment_shift must be 0 with memory_size > 0 (no shifts of sequences)")
+        check(cfg.demo_episodes == 0,
+              "demo_episodes must be 0 with memory_size > 0 (sequences do not skip the demonstrations' slots)")
     check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an int >= 0, got {cfg.seed!r}")
     return problems
 
@@ -443,6 +474,18 @@ def auxiliary_loss(predictions: torch.Tensor, targets: torch.Tensor) -> torch.Te
     return regression + in_view
 
 
+def large_margin_loss(q_values: torch.Tensor, actions: torch.Tensor, demonstration: torch.Tensor,
+                      margin: float) -> torch.Tensor:
+    """DQfD's supervised loss J_E = max_a [Q(s,a) + l(a_E,a)] - Q(s,a_E), with l = ``margin`` but 0 at
+    the demonstrated action a_E (``actions``), averaged over the samples flagged in ``demonstration``
+    (0 when there are none)."""
+    expert = actions.unsqueeze(1)
+    margins = torch.full_like(q_values, margin).scatter(1, expert, 0.0)
+    per_sample = (q_values + margins).max(dim=1).values - q_values.gather(1, expert).squeeze(1)
+    mask = demonstration.float()
+    return (per_sample * mask).sum() / mask.sum().clamp(min=1.0)
+
+
 def random_shift(images: torch.Tensor, pad: int, rng: np.random.Generator) -> torch.Tensor:
     """Each uint8 N,H,W,C image edge-padded by ``pad`` pixels and cropped back to H,W at a random
     offset in [0, 2*pad] per axis (DrQ's random shift); all channels of an image move together."""
@@ -465,6 +508,7 @@ class PendingStep(NamedTuple):
     action: int
     reward: float  # already less step_cost and multiplied by reward_scale
     aux_target: np.ndarray | None = None  # the observation's auxiliary targets (aux_weight > 0)
+    demonstration: bool = False  # the baseline controller's step (DQNConfig.demo_episodes)
 
 
 class NStepReturns:
@@ -504,13 +548,14 @@ class NStepReturns:
         discount = self.gamma ** len(self.pending) if bootstrap else 0.0
         oldest = self.pending.popleft()
         self.replay.add(oldest.obs, oldest.action, discounted_return, self.last_next_obs, discount, oldest.aux_target,
-                        previous=self.last_stored)
+                        previous=self.last_stored, demonstration=oldest.demonstration)
         self.last_stored = self.replay.total_added - 1
 
     def state_dict(self) -> dict[str, Any]:
         return {
             "steps": [{"obs": torch.from_numpy(step.obs.copy()), "action": step.action, "reward": step.reward,
-                       **({} if step.aux_target is None else {"aux_target": torch.from_numpy(step.aux_target.copy())})}
+                       **({} if step.aux_target is None else {"aux_target": torch.from_numpy(step.aux_target.copy())}),
+                       **({"demonstration": True} if step.demonstration else {})}
                       for step in self.pending],
             "last_next_obs": None if self.last_next_obs is None else torch.from_numpy(self.last_next_obs.copy()),
             "last_stored": self.last_stored,
@@ -518,7 +563,8 @@ class NStepReturns:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.pending = deque(PendingStep(step["obs"].numpy().copy(), int(step["action"]), float(step["reward"]),
-                                         step["aux_target"].numpy().copy() if "aux_target" in step else None)
+                                         step["aux_target"].numpy().copy() if "aux_target" in step else None,
+                                         bool(step.get("demonstration", False)))
                              for step in state["steps"])
         last = state["last_next_obs"]
         self.last_next_obs = None if last is None else last.numpy().copy()
@@ -641,15 +687,19 @@ class DQNLearner:
         stalled: bool = False,
         robot: int = 0,
         aux_target: tuple[float, ...] | None = None,
+        demonstration: bool = False,
     ) -> None:
         """Feed one env transition; n-step transitions go to replay when complete. ``stalled``: the
         robot neither moved nor turned in it (task.stalled), which costs ``stall_penalty``;
         ``robot``: which of several robots stepping at once took it (each has its own n-step stream);
-        ``aux_target``: task.victim_targets at ``obs`` (used with aux_weight > 0; None: unknown)."""
+        ``aux_target``: task.victim_targets at ``obs`` (used with aux_weight > 0; None: unknown);
+        ``demonstration``: the baseline controller chose the action (demo_episodes), replay keeps it for good."""
         self._check_obs(obs, "obs")
         self._check_obs(next_obs, "next_obs")
         if not 0 <= action < self.cfg.num_actions:
             raise ValueError(f"action {action} outside [0, {self.cfg.num_actions})")
+        if demonstration and not self.cfg.demo_episodes:
+            raise ValueError("a demonstration needs demo_episodes > 0 (without, no loss would learn from it)")
         cost = self.cfg.step_cost + (self.cfg.stall_penalty if stalled else 0.0)
         learned_reward = (float(reward) - cost) * self.cfg.reward_scale
         aux = None  # unknown: the replay buffer stores NaN for it
@@ -657,7 +707,7 @@ class DQNLearner:
             aux = np.asarray(aux_target, np.float32)
             if aux.shape != (self.aux_size,):
                 raise ValueError(f"aux_target must have {self.aux_size} values {AUX_TARGET_NAMES}, got {aux.shape}")
-        step = PendingStep(np.array(obs, dtype=np.uint8), int(action), learned_reward, aux)
+        step = PendingStep(np.array(obs, dtype=np.uint8), int(action), learned_reward, aux, demonstration)
         self._stream(robot).add(step, next_obs, terminated, truncated)
         self.env_steps += 1
         if terminated or truncated:
@@ -745,7 +795,26 @@ class DQNLearner:
         if self.aux_size:
             assert batch.aux_targets is not None
             loss = loss + self.cfg.aux_weight * auxiliary_loss(aux_predictions, batch.aux_targets)
+        if self.cfg.demo_episodes:
+            assert batch.demonstration is not None
+            loss = loss + self.cfg.demo_weight * large_margin_loss(q_values, batch.actions, batch.demonstration,
+                                                                   self.cfg.demo_margin)
         return self._optimize(loss)
+
+    def pretrain(self) -> list[float]:
+        """DQfD's pre-training: demo_pretrain_steps gradient steps on replay, the target net copied every
+        target_update_interval // train_frequency of them; their losses. The trainer calls it once,
+        right after the last demonstration episode."""
+        self.settle()
+        copy_every = max(1, self.cfg.target_update_interval // self.cfg.train_frequency)
+        losses = []
+        for step in range(1, self.cfg.demo_pretrain_steps + 1):
+            losses.append(self.train_step(self.sample_batch()))
+            if step % copy_every == 0:
+                self.sync_target()
+        if self.actor is not self.online:
+            copy_weights(self.online, self.actor)
+        return losses
 
     def _sequence_loss(self, batch: SequenceBatch) -> torch.Tensor:
         """The TD loss of a recurrent net over the last sequence_length steps of each sequence.

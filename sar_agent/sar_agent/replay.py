@@ -11,8 +11,15 @@ observation (ground truth the network learns to predict beside its Q-values, e.g
 is); NaN where the ground truth was unknown. Without, nothing about it is stored or written.
 
 Transitions carry a global index ``g`` (0, 1, 2, ... over the whole run); transition ``g``
-lives in ring slot ``g % capacity``. The journal relies on this to put restored
+lives in ring slot ``g % capacity`` (``slots``). The journal relies on this to put restored
 transitions back at exactly their original slots.
+
+Demonstrations (DQfD: transitions of a controller, kept for good) come before any other
+transition: the first ``demonstrations`` slots hold them and are never overwritten, and the ring
+wraps over the slots after them (transition ``g >= demonstrations`` lives in slot
+``demonstrations + (g - demonstrations) % (capacity - demonstrations)``). Whether a transition is
+one is where it lives, so the flag costs no storage: the buffer's small state (the checkpoint's,
+which the journal is restored with) carries their count.
 """
 
 from __future__ import annotations
@@ -41,6 +48,7 @@ class ReplayBatch(NamedTuple):
     next_observations: torch.Tensor
     discounts: torch.Tensor
     aux_targets: torch.Tensor | None = None  # N, aux_size float32 (NaN: unknown); None without aux targets
+    demonstration: torch.Tensor | None = None  # N bool: a demonstration's transition; None in a batch made by hand
 
 
 class SequenceBatch(NamedTuple):
@@ -101,6 +109,7 @@ class ReplayBuffer:
         self.pos = 0
         self.full = False
         self.total_added = 0
+        self.demonstrations = 0  # the first slots, kept for good (see the module's docstring)
         # Journal bookkeeping: transitions with global index >= flushed_total are not on
         # disk yet; journal_segments are the files still needed to rebuild the ring;
         # retired_segments were dropped at the last flush and are deleted at the next one
@@ -114,9 +123,12 @@ class ReplayBuffer:
         return self.capacity if self.full else self.pos
 
     def add(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, discount: float,
-            aux_target: np.ndarray | None = None, previous: int = -1) -> None:
+            aux_target: np.ndarray | None = None, previous: int = -1, demonstration: bool = False) -> None:
         """Store one transition; ``previous``: the global index of the transition before it in its
-        episode (-1: its first step), kept only by a buffer with ``sequences``."""
+        episode (-1: its first step), kept only by a buffer with ``sequences``; ``demonstration``: keep
+        it for good (only before any other transition)."""
+        if demonstration:
+            self._check_demonstration()
         if self.sequences:
             self.previous[self.pos] = previous
         if self.aux_size:
@@ -126,9 +138,21 @@ class ReplayBuffer:
         self.actions[self.pos] = action
         self.rewards[self.pos] = reward
         self.discounts[self.pos] = discount
-        self.pos = (self.pos + 1) % self.capacity
-        self.full = self.full or self.pos == 0
+        self.demonstrations += int(demonstration)
         self.total_added += 1
+        kept = self.demonstrations
+        self.pos = kept + (self.total_added - kept) % (self.capacity - kept)
+        self.full = self.total_added >= self.capacity
+
+    def _check_demonstration(self) -> None:
+        if self.sequences:
+            raise ValueError("a replay buffer with sequences keeps no demonstrations")
+        if self.total_added != self.demonstrations:
+            raise ValueError("demonstrations come before any other transition; "
+                             f"{self.total_added - self.demonstrations} others are stored already")
+        if self.demonstrations >= self.capacity - 1:
+            raise ValueError(f"demonstrations would fill the replay buffer ({self.capacity} slots, one at least for "
+                             "the others): raise buffer_size or lower demo_episodes")
 
     def sample(self, batch_size: int) -> ReplayBatch:
         """Uniform sample with replacement from the filled part only."""
@@ -136,7 +160,8 @@ class ReplayBuffer:
             raise ValueError("cannot sample from an empty replay buffer")
         indices = self.rng.integers(0, len(self), size=batch_size)
         return ReplayBatch(**self._transitions_at(indices),
-                           aux_targets=torch.from_numpy(self.aux_targets[indices]) if self.aux_size else None)
+                           aux_targets=torch.from_numpy(self.aux_targets[indices]) if self.aux_size else None,
+                           demonstration=torch.from_numpy(indices < self.demonstrations))
 
     def _transitions_at(self, slots: np.ndarray) -> dict[str, torch.Tensor]:
         """The five transition fields at ``slots`` (any shape of slot indices), as tensors."""
@@ -163,12 +188,25 @@ class ReplayBuffer:
         return SequenceBatch(**self._transitions_at(steps % self.capacity), valid=torch.from_numpy(valid))
 
     def live_start_total(self) -> int:
-        """Global index of the oldest transition still in the ring."""
-        return max(0, self.total_added - self.capacity)
+        """Global index of the oldest transition still in the ring (the demonstrations before it stay)."""
+        return max(self.demonstrations, self.total_added - (self.capacity - self.demonstrations))
+
+    def slots(self, totals: np.ndarray) -> np.ndarray:
+        """The slots of the transitions with global indices ``totals``."""
+        kept = self.demonstrations
+        return np.where(totals < kept, totals, kept + (totals - kept) % (self.capacity - kept))
+
+    def live(self, totals: np.ndarray) -> np.ndarray:
+        """Which of the global indices ``totals`` are still stored (demonstrations always are)."""
+        return (totals < self.demonstrations) | (totals >= self.live_start_total())
 
     def unflushed_slots(self) -> tuple[int, int]:
         """Global index range [start, end) of live transitions not yet in the journal."""
-        return max(self.flushed_total, self.live_start_total()), self.total_added
+        live_start = self.live_start_total()
+        if self.flushed_total < self.demonstrations < live_start:
+            raise RuntimeError("the ring wrapped before the demonstrations were journaled: flush after the last one")
+        start = self.flushed_total if self.flushed_total < self.demonstrations else max(self.flushed_total, live_start)
+        return start, self.total_added
 
     def state_dict(self, include_storage: bool = True) -> dict[str, Any]:
         """Weights_only-safe state. Without storage, it must be paired with a journal flush."""
@@ -192,6 +230,8 @@ class ReplayBuffer:
             state["aux_size"] = self.aux_size
         if self.sequences:  # likewise
             state["sequences"] = True
+        if self.demonstrations:  # likewise
+            state["demonstrations"] = self.demonstrations
         if include_storage:
             # Copies: the state is a snapshot, the live arrays keep changing.
             state["storage"] = {name: torch.from_numpy(getattr(self, name).copy()) for name in self.storage_fields}
@@ -212,6 +252,7 @@ class ReplayBuffer:
         self.pos = int(state["pos"])
         self.full = bool(state["full"])
         self.total_added = int(state["total_added"])
+        self.demonstrations = int(state.get("demonstrations", 0))  # absent from states without any
         self.flushed_total = int(state["flushed_total"])
         self.journal_segments = [JournalSegment.from_list(s) for s in state["journal_segments"]]
         self.retired_segments = [JournalSegment.from_list(s) for s in state["retired_segments"]]
@@ -258,14 +299,15 @@ class ReplayJournal:
         buffer.flushed_total = buffer.total_added
         for segment in buffer.retired_segments:
             self.segment_path(segment.segment_id).unlink(missing_ok=True)
-        live_start = buffer.live_start_total()
-        # A segment whose every transition has been overwritten can't contribute anymore.
-        buffer.retired_segments = [s for s in buffer.journal_segments if s.end_total <= live_start]
-        buffer.journal_segments = [s for s in buffer.journal_segments if s.end_total > live_start]
+        # A segment whose every transition has been overwritten can't contribute anymore. The live
+        # transitions are a prefix (demonstrations) and a suffix: a segment holds some if an end does.
+        live = [buffer.live(np.array([s.start_total, s.end_total - 1])).any() for s in buffer.journal_segments]
+        buffer.retired_segments = [s for s, kept in zip(buffer.journal_segments, live) if not kept]
+        buffer.journal_segments = [s for s, kept in zip(buffer.journal_segments, live) if kept]
         fsync_path(self.directory)
 
     def _write_segment(self, buffer: ReplayBuffer, segment_id: int, start_total: int, end_total: int) -> None:
-        slots = np.arange(start_total, end_total) % buffer.capacity
+        slots = buffer.slots(np.arange(start_total, end_total))
         write_bytes_atomically(self.segment_path(segment_id), lambda handle: np.savez_compressed(
             handle, start_total=np.int64(start_total), end_total=np.int64(end_total),
             **{name: getattr(buffer, name)[slots] for name in buffer.storage_fields}))
@@ -273,15 +315,14 @@ class ReplayJournal:
     def restore(self, buffer: ReplayBuffer, state: dict[str, Any]) -> None:
         """Rebuild ``buffer`` byte-identically from its small state and the live segments."""
         buffer.load_state_dict({**state, "storage": None})
-        live_start = buffer.live_start_total()
         restored = 0
         for segment in buffer.journal_segments:
-            restored += self._load_segment(buffer, segment, live_start)
+            restored += self._load_segment(buffer, segment)
         if restored != len(buffer):
             raise RuntimeError(f"journal restored {restored} transitions, buffer state expects {len(buffer)}")
         self._delete_unreferenced_segments(buffer)
 
-    def _load_segment(self, buffer: ReplayBuffer, segment: JournalSegment, live_start: int) -> int:
+    def _load_segment(self, buffer: ReplayBuffer, segment: JournalSegment) -> int:
         path = self.segment_path(segment.segment_id)
         if not path.is_file():
             raise FileNotFoundError(f"replay journal segment {path} needed by the checkpoint is missing")
@@ -289,8 +330,8 @@ class ReplayJournal:
             if (int(data["start_total"]), int(data["end_total"])) != (segment.start_total, segment.end_total):
                 raise RuntimeError(f"{path} holds other transitions than the checkpoint expects")
             global_indices = np.arange(segment.start_total, segment.end_total)
-            still_live = global_indices >= live_start
-            slots = global_indices[still_live] % buffer.capacity
+            still_live = buffer.live(global_indices)
+            slots = buffer.slots(global_indices[still_live])
             for name in buffer.storage_fields:
                 getattr(buffer, name)[slots] = data[name][still_live]
         return int(still_live.sum())

@@ -169,6 +169,10 @@ class FrameStack:
     def observation(self) -> np.ndarray:
         return self._frames[0] if self._frames.maxlen == 1 else np.concatenate(self._frames, axis=2)
 
+    def latest(self) -> np.ndarray:
+        """The newest frame alone (what the baseline controller sees)."""
+        return self._frames[-1]
+
 
 @dataclass
 class StepRecord:
@@ -197,6 +201,7 @@ class _Transition(NamedTuple):
     stalled: bool  # the robot neither moved nor turned (task.stalled)
     robot: int
     aux_target: tuple[float, ...] | None  # task.victim_targets at obs, when the learner predicts them
+    demonstration: bool  # the baseline controller chose the action (DQNConfig.demo_episodes)
 
 
 @dataclass
@@ -462,6 +467,7 @@ class _Episode:
     success: bool = False
     losses: list[float] = field(default_factory=list)
     unfinished: _Transition | None = None  # the previous step, stored while the next one runs
+    demonstration: bool = False  # a training episode the baseline controller drives (DQNConfig.demo_episodes)
 
 
 @dataclass
@@ -494,8 +500,10 @@ class Runner:
         self.files = RunFiles(self.run)
         self.selection = ModelSelection(self.dqn, self.run)
         self.learner = DQNLearner(self.dqn) if self.run.mode in (TRAIN, EVAL) else None
-        # baseline: the hand-written camera-only controller, one per robot (it keeps a memory per episode).
-        self._seekers = [VictimSeeker() for _ in self.envs] if self.run.mode == BASELINE else []
+        # baseline, and training's demonstration episodes: the hand-written camera-only controller, one
+        # per robot (it keeps a memory per episode).
+        controlled = self.run.mode == BASELINE or (self.run.mode == TRAIN and self.dqn.demo_episodes > 0)
+        self._seekers = [VictimSeeker() for _ in self.envs] if controlled else []
         self._random_actions = np.random.default_rng(np.random.SeedSequence([self.run.seed, 7]))
         self.next_episode = 0
         self.elapsed_s = 0.0  # wall s of the rounds done (what a run took; several robots run episodes at once)
@@ -577,6 +585,7 @@ class Runner:
             self.elapsed_s += time.perf_counter() - round_started
             self.records.extend(records)
             self.next_episode += len(records)
+            self._pretrain_if_due()
             self._persist()
             done = self.next_episode - done_at_start
             eta = (time.perf_counter() - started) / done * (total - self.next_episode)
@@ -599,7 +608,19 @@ class Runner:
         start, per_part = self.next_episode, self.run.episodes_per_part
         robots = len(self.envs)
         size = self.run.round_episodes or (1 if robots == 1 else max(robots, DEFAULT_ROUND_EPISODES))
-        return range(start, min(start + size, self.run.episode_count, (start // per_part + 1) * per_part))
+        stop = min(start + size, self.run.episode_count, (start // per_part + 1) * per_part)
+        if self.run.mode == TRAIN and start < self.dqn.demo_episodes:  # nor across the last demonstration
+            stop = min(stop, self.dqn.demo_episodes)
+        return range(start, stop)
+
+    def _pretrain_if_due(self) -> None:
+        """DQfD's pre-training once the round of the last demonstration episode is done, before its
+        checkpoint: a resumed run starts either before both (and runs them again) or after both."""
+        if self.run.mode != TRAIN or not self.dqn.demo_pretrain_steps or self.next_episode != self.dqn.demo_episodes:
+            return
+        losses = self.learner.pretrain()
+        self.log(f"[train] pre-trained on {self.learner.replay.demonstrations} demonstration transitions: "
+                 f"{len(losses)} gradient steps, loss {losses[0]:.4f} -> {losses[-1]:.4f}")
 
     # --- a lost world ----------------------------------------------------------------------
     def _whole_round(self, episodes: range, mode: str, arena_seed: int, step_limit: int,
@@ -736,19 +757,22 @@ class Runner:
         return int(getattr(self.envs[robot], "stamp_ns", info.get("stamp_ns", 0)))
 
     def _choose_actions(self, runs: list[_Episode]) -> None:
-        """The next action of each episode under way, in robot order: one forward pass for all of
-        them (``DQNLearner.act_batch``), each robot drawing as if it acted alone."""
-        if self._seekers:
-            for run in runs:
-                run.action, run.q_values = self._seekers[run.robot].act(run.obs), []
-            return
-        if self.learner is None:
-            for run in runs:
+        """The next action of each episode under way, in robot order: the baseline controller's (baseline
+        mode, demonstrations), else one forward pass for all of them (``DQNLearner.act_batch``), each
+        robot drawing as if it acted alone."""
+        learned = []
+        for run in runs:
+            if run.mode == BASELINE or run.demonstration:
+                run.action, run.q_values = self._seekers[run.robot].act(run.frames.latest()), []
+            elif self.learner is None:
                 run.action, run.q_values = int(self._random_actions.integers(self.envs[0].action_space.n)), []
+            else:
+                learned.append(run)
+        if not learned:
             return
-        chosen = self.learner.act_batch([run.obs for run in runs], [run.epsilon for run in runs],
-                                        [run.robot for run in runs], [run.steps == 0 for run in runs])
-        for run, (action, q_values) in zip(runs, chosen):
+        chosen = self.learner.act_batch([run.obs for run in learned], [run.epsilon for run in learned],
+                                        [run.robot for run in learned], [run.steps == 0 for run in learned])
+        for run, (action, q_values) in zip(learned, chosen):
             run.action, run.q_values = action, [float(q) for q in q_values]
 
     # --- a round: robots step together ----------------------------------------------------
@@ -791,7 +815,9 @@ class Runner:
 
     def _begin_episode(self, robot: int, episode: int, mode: str, arena_seed: int, step_limit: int) -> _Episode:
         training = mode == TRAIN
-        epsilon = self._epsilon(episode) if mode == self.run.mode else 0.0  # validation is greedy
+        demonstration = training and episode < self.dqn.demo_episodes
+        # Validation is greedy, and a demonstration draws nothing.
+        epsilon = self._epsilon(episode) if mode == self.run.mode and not demonstration else 0.0
         evaluating = mode in (EVAL, RANDOM, BASELINE)
         options = {"arena_seed": arena_seed, "arena_index": episode, "max_steps": step_limit,
                    # Training and validation episodes are laid out as the learner's preset says; the
@@ -801,7 +827,7 @@ class Runner:
                    # simulator itself is set up ('' : nominal unless its randomize.* say otherwise).
                    "randomization": self.learner.cfg.randomization if training else "",
                    "shift": self.run.shift if evaluating else ""}
-        if self._seekers:
+        if mode == BASELINE or demonstration:
             self._seekers[robot].reset()
         self.hooks.on_episode_start(mode, episode, robot)  # first, so a recorder sees the reset too
         obs, info = self.envs[robot].reset(options=options)
@@ -810,7 +836,7 @@ class Runner:
         # The first action comes with the other robots' (_choose_actions).
         return _Episode(robot, episode, mode, epsilon, arena_seed, options, frames, obs, -1, [],
                         float(info.get("distance", math.nan)), info.get("pose"), info.get("victim"),
-                        time.perf_counter())
+                        time.perf_counter(), demonstration=demonstration)
 
     def _learn_while_stepping(self, run: _Episode, training: bool) -> None:
         """While the simulator (another process, under ROS) moves the robot: store the previous
@@ -836,7 +862,7 @@ class Runner:
                                  StepRecord(run.mode, run.episode, run.steps, run.action, float(reward), run.epsilon,
                                             run.q_values, run.distance, self._stamp(run.robot, info), run.robot),
                                  run.pose is not None and next_pose is not None and stalled(run.pose, next_pose),
-                                 run.robot, self._aux_target(run))
+                                 run.robot, self._aux_target(run), run.demonstration)
         run.pose, run.victim = next_pose, info.get("victim")
         if terminated or truncated:
             self._finish(transition, training)
@@ -911,7 +937,7 @@ class Runner:
         if training:
             self.learner.observe(transition.obs, transition.action, transition.reward, transition.next_obs,
                                  transition.terminated, transition.truncated, transition.stalled, transition.robot,
-                                 transition.aux_target)
+                                 transition.aux_target, transition.demonstration)
         self.hooks.on_step(transition.record)
 
     # --- persistence ----------------------------------------------------------------------

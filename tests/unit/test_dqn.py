@@ -21,6 +21,7 @@ from sar_agent.dqn import (
     auxiliary_loss,
     describe_network,
     epsilon_at,
+    large_margin_loss,
     random_shift,
     saved_config,
     td_targets,
@@ -103,6 +104,11 @@ def test_make_config_overrides_and_rejects_unknowns() -> None:
         (dict(step_cost=math.inf), "step_cost"),
         (dict(stall_penalty=-1.0), "stall_penalty"),
         (dict(stall_penalty=math.nan), "stall_penalty"),
+        (dict(demo_episodes=-1), "demo_episodes"),
+        (dict(demo_margin=-0.1), "demo_margin"),
+        (dict(demo_weight=math.nan), "demo_weight"),
+        (dict(demo_pretrain_steps=-1), "demo_pretrain_steps"),
+        (dict(demo_pretrain_steps=10), "demo_pretrain_steps must be 0 without demonstrations"),
     ],
 )
 def test_config_rejects_nonsense(override: dict[str, Any], message: str) -> None:
@@ -415,12 +421,13 @@ def scripted_aux_target(episode: int, step: int) -> tuple[float, ...] | None:
 
 
 def run_scripted_episodes(
-    learner: DQNLearner, episodes: range, journal: ReplayJournal | None = None
+    learner: DQNLearner, episodes: range, journal: ReplayJournal | None = None, demonstrations: int = 0
 ) -> list[tuple[int, bytes, float | None]]:
     """Drive the learner like the trainer does; record (action, q bytes, loss) per step.
 
     Observations depend only on (episode, step); rewards depend on the chosen action,
-    so any divergence in acting shows up in later losses too.
+    so any divergence in acting shows up in later losses too. Episodes before ``demonstrations``
+    are stored as demonstrations.
     """
     record = []
     for episode in episodes:
@@ -434,7 +441,7 @@ def run_scripted_episodes(
             learner.observe(
                 obs, action, reward, random_image((episode, step + 1)),
                 terminated=last and ending == "terminated", truncated=last and ending == "truncated",
-                aux_target=scripted_aux_target(episode, step),
+                aux_target=scripted_aux_target(episode, step), demonstration=episode < demonstrations,
             )
             record.append((action, q_values.tobytes(), learner.train_step_if_due()))
         learner.settle()  # as the trainer does at every episode end (async_update)
@@ -712,6 +719,8 @@ def test_recurrent_config_refuses_what_it_does_not_implement() -> None:
         make_config("strong", memory_size=-1)
     with pytest.raises(ValueError, match="sequence_length"):
         make_config("strong", memory_size=8, sequence_length=0)
+    with pytest.raises(ValueError, match="demo_episodes must be 0 with memory_size"):
+        make_config("strong", memory_size=8, demo_episodes=2)
 
 
 def test_a_recurrent_learner_remembers_within_an_episode_and_forgets_at_its_start() -> None:
@@ -794,3 +803,76 @@ def test_a_recurrent_learner_resumes_bit_identically(tmp_path: Path) -> None:
     after = run_scripted_episodes(resumed, range(stop_after, total_episodes[-1] + 1), journal)
     assert before + after == reference
     assert sum(loss is not None for _, _, loss in reference) > 10
+
+
+# --- demonstrations (DQfD) --------------------------------------------------------------------
+def test_large_margin_loss_hand_case() -> None:
+    q_values = torch.tensor([[1.0, 2.0, 0.0], [3.0, 0.0, 0.0], [5.0, 9.0, 5.0]])
+    actions = torch.tensor([0, 0, 0])
+    # Row 0: max(1 + 0, 2 + 0.8, 0 + 0.8) - 1 = 1.8; row 1: the demonstrated action wins by more than
+    # the margin, 0; row 2 is no demonstration and is left out of the mean.
+    demonstration = torch.tensor([True, True, False])
+    assert float(large_margin_loss(q_values[:1], actions[:1], demonstration[:1], 0.8)) == pytest.approx(1.8)
+    assert float(large_margin_loss(q_values, actions, demonstration, 0.8)) == pytest.approx(0.9)
+    assert float(large_margin_loss(q_values, actions, torch.zeros(3, dtype=torch.bool), 0.8)) == 0.0
+
+
+@pytest.mark.parametrize("preset", ["paper", "strong"])
+def test_train_step_adds_the_weighted_margin_loss_of_the_demonstrations(preset: str) -> None:
+    learner = DQNLearner(small_config(preset, demo_episodes=1, demo_weight=0.5, demo_margin=0.3))
+    plain = DQNLearner(small_config(preset))  # the same weights, without demonstrations
+    batch = fixed_batch(8, shape=learner.cfg.observation_shape)
+    flagged = batch._replace(demonstration=torch.tensor([True, False] * 4))
+    with torch.no_grad():
+        margin = large_margin_loss(learner.online(batch.observations), batch.actions, flagged.demonstration, 0.3)
+    assert float(margin) > 0
+    assert learner.train_step(flagged) == pytest.approx(plain.train_step(batch) + 0.5 * float(margin), rel=1e-6)
+
+
+def test_without_demonstrations_the_flag_changes_nothing() -> None:
+    first, second = DQNLearner(small_config("strong")), DQNLearner(small_config("strong"))
+    batch = fixed_batch(8, shape=first.cfg.observation_shape)
+    assert first.train_step(batch._replace(demonstration=torch.ones(8, dtype=torch.bool))) == second.train_step(batch)
+    assert weights_equal(first.online, second.online)
+    with pytest.raises(ValueError, match="demo_episodes > 0"):
+        first.observe(image(1), 0, 0.0, image(2), False, False, demonstration=True)
+
+
+def test_demonstrations_stay_in_replay_flagged_and_resume_bit_identically(tmp_path: Path) -> None:
+    cfg = small_config("strong", demo_episodes=2)
+    demo_steps = sum(episode_plan(episode)[0] for episode in range(2))
+    reference = DQNLearner(cfg)
+    expected = run_scripted_episodes(reference, range(12), demonstrations=2)
+    assert reference.replay.total_added > 2 * cfg.buffer_size  # the ring wrapped over the rest twice
+    assert reference.replay.demonstrations == demo_steps
+    first_obs = [int(reference.replay.observations[slot].sum()) for slot in range(demo_steps)]
+    assert first_obs == [int(random_image((e, s)).sum()) for e in range(2) for s in range(episode_plan(e)[0])]
+
+    journal = ReplayJournal(tmp_path / "replay")
+    interrupted = DQNLearner(cfg)
+    before = run_scripted_episodes(interrupted, range(7), journal, demonstrations=2)
+    save_checkpoint(tmp_path / "checkpoint.pt", interrupted.state_dict(include_replay_storage=False))
+    resumed = DQNLearner(cfg)
+    resumed.load_state_dict(load_checkpoint(tmp_path / "checkpoint.pt"), journal=ReplayJournal(tmp_path / "replay"))
+    assert resumed.replay.demonstrations == demo_steps
+    after = run_scripted_episodes(resumed, range(7, 12), journal, demonstrations=2)
+    assert before + after == expected
+    assert weights_equal(resumed.online, reference.online)
+
+
+def test_pretraining_takes_its_steps_and_copies_the_target_on_trainings_schedule(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    cfg = small_config("strong", demo_episodes=1, demo_pretrain_steps=7, target_update_interval=6, train_frequency=2,
+                       learning_starts=1000)
+    learner, twin = DQNLearner(cfg), DQNLearner(cfg)
+    for each in (learner, twin):
+        run_scripted_episodes(each, range(1), demonstrations=1)
+    copies: list[int] = []
+    sync_target = learner.sync_target
+    monkeypatch.setattr(learner, "sync_target", lambda: (copies.append(learner.gradient_steps), sync_target()))
+    losses = learner.pretrain()
+    assert len(losses) == 7 and learner.gradient_steps == 7 and copies == [3, 6]  # every 6 // 2 steps
+    assert all(math.isfinite(loss) for loss in losses)
+    assert twin.pretrain() == losses  # deterministic
+    assert not weights_equal(twin.online, DQNLearner(cfg).online)
+    assert weights_equal(twin.actor, twin.online)  # async_update: acting takes the pre-trained weights

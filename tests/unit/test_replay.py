@@ -274,3 +274,53 @@ def test_sequences_follow_each_episode_back_to_its_start_or_to_the_oldest_live_s
         ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0).load_state_dict(buffer.state_dict())
     with pytest.raises(RuntimeError, match="no sequences"):
         ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0).sample_sequences(2, 3)
+
+
+# --- demonstrations ---------------------------------------------------------------------------
+def test_demonstrations_keep_their_slots_while_the_ring_wraps_over_the_rest() -> None:
+    buffer = ReplayBuffer(6, OBS_SHAPE, seed=0)
+    for index in range(2):
+        buffer.add(*transition(index), demonstration=True)
+    fill(buffer, 2, 9)  # transitions 2..10 round the 4 slots after the demonstrations
+    assert (buffer.demonstrations, buffer.pos, buffer.full, len(buffer), buffer.total_added) == (2, 3, True, 6, 11)
+    assert buffer.rewards.tolist() == [0.0, 1.0, 10.0, 7.0, 8.0, 9.0]
+    assert buffer.live_start_total() == 7
+    batch = buffer.sample(200)
+    assert batch.demonstration is not None and batch.demonstration.dtype == torch.bool
+    assert torch.equal(batch.demonstration, batch.rewards < 2)  # exactly the demonstrations' samples
+    assert batch.demonstration.any() and not batch.demonstration.all()
+    with pytest.raises(ValueError, match="before any other transition"):
+        buffer.add(*transition(11), demonstration=True)
+    small = ReplayBuffer(3, OBS_SHAPE, seed=0)
+    for index in range(2):
+        small.add(*transition(index), demonstration=True)
+    with pytest.raises(ValueError, match="would fill the replay buffer"):  # one slot at least for the others
+        small.add(*transition(2), demonstration=True)
+    with pytest.raises(ValueError, match="sequences keeps no demonstrations"):
+        ReplayBuffer(6, OBS_SHAPE, seed=0, sequences=True).add(*transition(0), demonstration=True)
+
+
+def test_demonstrations_survive_journal_restore_and_checkpoint(tmp_path: Path) -> None:
+    buffer = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=6)
+    journal = ReplayJournal(tmp_path / "replay")
+    # Episode 0 is a demonstration (5 transitions); the others wrap the remaining 11 slots many times.
+    add_journaled_episodes(buffer, journal, lambda index, _step: {"demonstration": index < EPISODE_LENGTHS[0]})
+    assert buffer.total_added == sum(EPISODE_LENGTHS) > 3 * CAPACITY
+    assert buffer.rewards[:5].tolist() == [0.0, 1.0, 2.0, 3.0, 4.0]
+    assert (tmp_path / "replay" / "segment_000000.npz").is_file()  # never retired: its transitions stay
+    state = buffer.state_dict(include_storage=False)
+    assert state["demonstrations"] == 5 and "demonstrations" not in ReplayBuffer(4, OBS_SHAPE, seed=0).state_dict()
+    save_checkpoint(tmp_path / "replay.pt", state)
+    restored = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0)
+    ReplayJournal(tmp_path / "replay").restore(restored, load_checkpoint(tmp_path / "replay.pt"))
+    assert restored.demonstrations == 5
+    assert_same_storage(buffer, restored)
+    assert_same_samples(buffer, restored)
+    with_storage = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0)
+    with_storage.load_state_dict(buffer.state_dict())
+    assert with_storage.demonstrations == 5
+    assert_same_storage(buffer, with_storage)
+    # Journaling goes on after a restore, and the ring keeps going round the same slots.
+    fill(buffer, buffer.total_added, 7)
+    fill(restored, restored.total_added, 7)
+    assert_same_storage(buffer, restored)

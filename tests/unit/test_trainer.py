@@ -607,3 +607,111 @@ def test_export_policy_script_ships_the_online_weights_and_config(trained: dict[
     assert shipped["learner"]["config"] == full["config"]
     assert all(torch.equal(shipped["learner"]["online"][k], v) for k, v in full["online"].items())
     assert export.main([str(tmp_path / "nothing"), str(tmp_path / "out"), "--command", "x", "--commit", "y"]) == 2
+
+
+# --- demonstrations from the baseline controller (DQfD) ------------------------------------------
+DEMOS, PRETRAIN_STEPS = 2, 6
+
+
+def demo_dqn() -> Any:
+    # strong: two stacked frames (the controller sees the newest alone), async updates, 3-step returns;
+    # a buffer the run wraps round past the demonstrations.
+    return tiny_dqn("strong", demo_episodes=DEMOS, demo_pretrain_steps=PRETRAIN_STEPS, buffer_size=80)
+
+
+def train_with_demos(output_dir: Path, stop_after: int | None = None,
+                     robots: int = 1) -> tuple[Runner, StepLog, list[str]]:
+    envs, hooks, lines = [DirectEnv() for _ in range(robots)], StepLog(), []
+    try:
+        runner = Runner(envs if robots > 1 else envs[0], train_run(output_dir), demo_dqn(), hooks=hooks,
+                        log=lines.append)
+        if stop_after is not None:
+            runner.should_stop = lambda: runner.next_episode >= stop_after
+        runner.execute()
+    finally:
+        for env in envs:
+            env.close()
+    return runner, hooks, lines
+
+
+@pytest.fixture(scope="module")
+def demonstrated(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    runner, hooks, lines = train_with_demos(tmp_path_factory.mktemp("demos"))
+    return {"runner": runner, "hooks": hooks, "lines": lines}
+
+
+def baseline_steps(output_dir: Path, episodes: int) -> list[StepRecord]:
+    """The training arenas (seed 0, the learner's layout) driven by baseline mode: a fresh controller."""
+    env, hooks = DirectEnv(), StepLog()
+    try:
+        Runner(env, RunConfig(mode="baseline", eval_episodes=episodes, eval_seed=0, max_steps=MAX_STEPS,
+                              output_dir=output_dir), tiny_dqn(), hooks=hooks, log=lambda _line: None).execute()
+    finally:
+        env.close()
+    return hooks.steps
+
+
+def test_the_first_episodes_are_the_controllers_and_stay_in_replay_flagged(demonstrated: dict[str, Any],
+                                                                           tmp_path: Path) -> None:
+    runner, steps = demonstrated["runner"], demonstrated["hooks"].steps
+    records, replay = runner.records, runner.learner.replay
+    demo_steps = [step for step in steps if step.episode < DEMOS]
+    assert [(s.episode, s.step, s.action, s.reward, s.distance) for s in demo_steps] == [
+        (s.episode, s.step, s.action, s.reward, s.distance) for s in baseline_steps(tmp_path, DEMOS)]
+    assert all(step.epsilon == 0.0 and step.q_values == [] for step in demo_steps)
+    assert [record.epsilon for record in records[:DEMOS]] == [0.0] * DEMOS
+    # Replay keeps exactly their transitions in its first slots, flagged, while the ring wraps past them.
+    assert replay.demonstrations == len(demo_steps) == sum(record.steps for record in records[:DEMOS])
+    assert replay.actions[:replay.demonstrations].tolist() == [step.action for step in demo_steps]
+    assert replay.total_added == sum(record.steps for record in records) > replay.capacity
+    # Pre-training once, right after them; then epsilon-greedy on the schedule as always.
+    assert [line for line in demonstrated["lines"] if line.startswith("[train] pre-trained")] == [
+        line for line in demonstrated["lines"] if line.startswith(
+            f"[train] pre-trained on {len(demo_steps)} demonstration transitions: {PRETRAIN_STEPS} gradient steps")]
+    assert sum(line.startswith("[train] pre-trained") for line in demonstrated["lines"]) == 1
+    total = replay.total_added
+    assert runner.learner.gradient_steps == PRETRAIN_STEPS + sum(1 for n in range(total) if n >= 20 and n % 4 == 0)
+    later = [step for step in steps if step.episode >= DEMOS]
+    assert [record.epsilon for record in records[DEMOS:]] == [epsilon_at(e, demo_dqn()) for e in range(DEMOS, EPISODES)]
+    assert all(len(step.q_values) == 5 and step.epsilon == records[step.episode].epsilon for step in later)
+    assert any(step.action != int(np.argmax(step.q_values)) for step in later)  # it explores
+
+
+@pytest.mark.parametrize("stop_after", [None, 1, DEMOS], ids=["again", "inside_demos", "after_pretraining"])
+def test_a_run_with_demonstrations_is_deterministic_and_resumes_exactly(demonstrated: dict[str, Any], tmp_path: Path,
+                                                                        stop_after: int | None) -> None:
+    if stop_after is not None:
+        stopped, _, _ = train_with_demos(tmp_path, stop_after)
+        assert len(stopped.records) == stop_after
+    runner, _, lines = train_with_demos(tmp_path)
+    reference = demonstrated["runner"]
+    assert comparable(runner.records) == comparable(reference.records)
+    # Pre-trained once over both starts: a run resumed after it does not do it again.
+    assert sum(line.startswith("[train] pre-trained") for line in lines) == int(stop_after != DEMOS)
+    assert runner.learner.gradient_steps == reference.learner.gradient_steps
+    for network in ("online", "target"):
+        expected = getattr(reference.learner, network).state_dict()
+        for name, tensor in getattr(runner.learner, network).state_dict().items():
+            assert torch.equal(tensor, expected[name]), (network, name)
+    replay, expected_replay = runner.learner.replay, reference.learner.replay
+    assert replay.demonstrations == expected_replay.demonstrations
+    np.testing.assert_array_equal(replay.observations, expected_replay.observations)
+
+
+def test_demonstrations_with_several_robots_end_their_round_and_stay_deterministic(demonstrated: dict[str, Any],
+                                                                                   tmp_path: Path) -> None:
+    first, hooks, lines = train_with_demos(tmp_path / "a", robots=2)
+    records = first.records
+    assert [(r.robot, r.epsilon) for r in records[:DEMOS]] == [(0, 0.0), (1, 0.0)]
+    # The controller's episodes depend on their arenas alone: as with one robot (but for what was learned meanwhile).
+    driven = ("episode", "steps", "success", "episode_return", "final_distance")
+    assert [[getattr(r, name) for name in driven] for r in records[:DEMOS]] == [
+        [getattr(r, name) for name in driven] for r in demonstrated["runner"].records[:DEMOS]]
+    assert first.learner.replay.demonstrations == sum(r.steps for r in records[:DEMOS])
+    assert all(step.q_values == [] for step in hooks.steps if step.episode < DEMOS)
+    assert all(len(step.q_values) == 5 for step in hooks.steps if step.episode >= DEMOS)
+    assert sum(line.startswith("[train] pre-trained") for line in lines) == 1
+    again, _, _ = train_with_demos(tmp_path / "b", robots=2)
+    assert comparable(again.records) == comparable(records)
+    assert all(torch.equal(a, b) for a, b in zip(again.learner.online.state_dict().values(),
+                                                 first.learner.online.state_dict().values()))
