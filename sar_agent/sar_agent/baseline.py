@@ -2,9 +2,12 @@
 
 It sees what the policy sees (one RGB frame per step) and knows nothing of the arena: no wall
 colours, no corner where the victim should be. Three cues, each chosen to survive the shift suite:
-the victim by chromaticity (red share of the brightness: light strength cancels out), obstacles as
-"not the floor's colour" (the floor is a flat plane, one colour in a frame, sampled at the image's
-bottom; so grey boxes count as much as brown ones), and stuck as "the coarse image stopped moving".
+the victim by chromaticity (red share of the brightness: light strength cancels out); a range to the
+nearest box or wall per column, from where the floor's colour ends below the horizon (the floor is a
+flat plane, one colour in a frame, so grey boxes count as much as brown ones) and from where the sky
+ends above it (boxes and walls are 10 cm tall, so their top edge gives their distance whatever their
+colour: a grey wall that looks like the floor still has one); and stuck as "the coarse image stopped
+moving".
 """
 
 from __future__ import annotations
@@ -14,9 +17,16 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from sar_agent.task import ACTIONS
+from sar_msgs_py import epuck
 
 FORWARD, FORWARD_LEFT, FORWARD_RIGHT, TURN_LEFT, TURN_RIGHT = range(len(ACTIONS))
 _MOVING = (FORWARD, FORWARD_LEFT, FORWARD_RIGHT)
+# The camera looks horizontally from CAMERA_OFFSET's height; boxes and walls stand OBSTACLE_HEIGHT
+# tall (sar_sim.config), so how far above the horizon their top edge appears tells how far away they
+# are, whatever their colour (grey walls look like the floor; the sky above them never does).
+CAMERA_HEIGHT_M = epuck.CAMERA_OFFSET[2]
+OBSTACLE_HEIGHT_M = 0.1
+FAR_M = 3.0  # the range of a column with nothing in it (the arena's diagonal is 2.83 m)
 # What each action does over one step (sar_agent.task): metres ahead, radians to the left.
 _TURN = np.radians(35.0)
 _STEP_METRES = (0.063, 0.047, 0.047, 0.0, 0.0)
@@ -37,14 +47,16 @@ class BaselineConfig:
     centred: float = 0.2  # |column| below this drives straight at the victim
     arc_limit: float = 0.6  # |column| below this arcs towards it, above it turns on the spot
     victim_memory: int = 8  # steps to keep steering on the last bearing after losing sight of it
-    # Obstacles: a column's free run is how many rows up from the bottom stay floor-coloured.
+    # Obstacles: each column's range (m) to the nearest box or wall, the nearer of two estimates: where
+    # the floor-coloured run up from the bottom ends (the obstacle's foot) and where the sky ends (its top).
     floor_tolerance: float = 0.15  # max channel distance to the floor colour, as a share of its brightness
-    clear_rows: int = 9  # centre free run at least this: open ahead, drive on
-    blocked_rows: int = 5  # centre free run below this: turn on the spot, else arc to the freer side
+    sky_level: float = 235.0  # min of every channel of a sky pixel (the render's white background)
+    clear_range: float = 0.16  # m: the centre's range at least this: open ahead, drive on
+    blocked_range: float = 0.11  # m: the centre's range below this: turn on the spot, else arc to the freer side
     # Search: a full spin every so often, then head for the deepest floor seen during it.
     spin_turns: int = 10  # turns of a spin (about 35 deg each: 10 make a revolution)
     wander_steps: int = 25  # driving steps between two spins
-    novelty_weight: float = 6.0  # free rows a heading straight away from the visited places is worth
+    novelty_weight: float = 1.0  # m of range a heading straight away from the visited places is worth
     heading_slack: float = 0.7  # rad off the chosen heading that wandering tolerates before bending back
     # Stuck: the 8x6 downsampled frame stopped changing while driving.
     still_threshold: float = 6.0  # mean absolute change (grey levels) below which the view did not move
@@ -59,8 +71,9 @@ class BaselineConfig:
             raise ValueError(f"red_excess must be in (0, 1), got {self.red_excess!r}")
         if not 0.0 <= self.centred < self.arc_limit <= 1.0:
             raise ValueError(f"need 0 <= centred < arc_limit <= 1, got {self.centred!r}, {self.arc_limit!r}")
-        if not 0 < self.blocked_rows <= self.clear_rows:
-            raise ValueError(f"need 0 < blocked_rows <= clear_rows, got {self.blocked_rows!r}, {self.clear_rows!r}")
+        if not 0 < self.blocked_range <= self.clear_range:
+            raise ValueError(f"need 0 < blocked_range <= clear_range, got {self.blocked_range!r}, "
+                             f"{self.clear_range!r}")
         if min(self.min_victim_pixels, self.spin_turns, self.stuck_steps, self.escape_turns) < 1:
             raise ValueError("min_victim_pixels, spin_turns, stuck_steps and escape_turns must be at least 1")
         if self.floor_tolerance <= 0 or self.still_threshold <= 0:
@@ -81,14 +94,26 @@ def victim_mask(image: np.ndarray, config: BaselineConfig) -> np.ndarray:
     return (excess > config.red_excess) & (total > config.min_brightness)
 
 
-def free_rows(image: np.ndarray, floor: np.ndarray, victim: np.ndarray, config: BaselineConfig) -> np.ndarray:
-    """Per column, how many rows up from the bottom stay floor (or victim): a crude range finder,
-    since on a flat floor a higher obstacle foot row means a nearer obstacle."""
+def _focal_px(width: int) -> float:
+    return width / 2.0 / np.tan(epuck.CAMERA_HORIZONTAL_FOV / 2.0)
+
+
+def free_range(image: np.ndarray, floor: np.ndarray, victim: np.ndarray, config: BaselineConfig) -> np.ndarray:
+    """Per column, the range (m) to the nearest box or wall: the nearer of where the floor-coloured
+    run from the bottom ends (its foot, below the horizon) and where the sky ends (its top, above)."""
+    height, width = image.shape[:2]
+    horizon, focal = (height - 1) / 2.0, _focal_px(width)
     distance = np.abs(image - floor).max(axis=2) / max(float(floor.mean()), 1.0)
     free = (distance < config.floor_tolerance) | victim
     blocked = ~free[::-1]  # bottom row first
-    first = np.argmax(blocked, axis=0)
-    return np.where(blocked.any(axis=0), first, image.shape[0])
+    foot_row = height - 1 - np.where(blocked.any(axis=0), np.argmax(blocked, axis=0), height)
+    below = np.maximum(foot_row - horizon, 1e-3)
+    by_foot = np.where(foot_row > horizon, CAMERA_HEIGHT_M * focal / below, FAR_M)
+    solid = ~(image.min(axis=2) >= config.sky_level)  # top row first
+    top_row = np.where(solid.any(axis=0), np.argmax(solid, axis=0), height)
+    above = horizon - top_row
+    by_top = np.where(above > 0, (OBSTACLE_HEIGHT_M - CAMERA_HEIGHT_M) * focal / np.maximum(above, 1e-3), FAR_M)
+    return np.minimum(np.minimum(by_foot, by_top), FAR_M)
 
 
 def coarse(frame: np.ndarray) -> np.ndarray:
@@ -132,7 +157,7 @@ class VictimSeeker:
         image = blurred(frame)
         victim = victim_mask(image, self.config)
         self._learn_floor(image)
-        free = free_rows(image, self._floor, victim, self.config)
+        free = free_range(image, self._floor, victim, self.config)
         stuck = self._update_stuck(frame)
         action = self._decide(victim, free, stuck)
         self._last_action = action
@@ -157,9 +182,10 @@ class VictimSeeker:
         if victim.sum() >= self.config.min_victim_pixels:
             rows, columns = np.nonzero(victim)
             self._bearing = 2.0 * (columns.mean() + 0.5) / victim.shape[1] - 1.0
-            # The victim's foot row against the free run under it: is anything standing in front?
-            foot = victim.shape[0] - 1 - rows.max()
-            self._victim_nearest = self._centre(free) >= min(foot, self.config.clear_rows)
+            # The victim's range (from its foot row) against the range ahead: is anything standing in front?
+            below = rows.max() - (victim.shape[0] - 1) / 2.0
+            victim_range = CAMERA_HEIGHT_M * _focal_px(victim.shape[1]) / below if below > 0 else FAR_M
+            self._victim_nearest = self._centre(free) >= min(0.9 * victim_range, self.config.clear_range)
             self._since_seen = 0
         else:
             self._since_seen += 1
@@ -176,7 +202,7 @@ class VictimSeeker:
         b = self._bearing
         if self._since_seen > 0 or not self._victim_nearest:
             # Lost from view, or a box nearer than the victim straight ahead: drive round it, then re-aim.
-            if self._centre(free) < self.config.clear_rows:
+            if self._centre(free) < self.config.clear_range:
                 return self._state("approach", self._drive(free))
         if abs(b) >= self.config.arc_limit and self._last_action not in (TURN_LEFT, TURN_RIGHT):
             # One on-the-spot turn at a time: with a late command, a second one would overshoot.
@@ -218,25 +244,25 @@ class VictimSeeker:
         self._turn_side = TURN_LEFT if error > 0 else TURN_RIGHT
         self._head_turns = int(round(abs(error) / _TURN))
 
-    def _centre(self, free: np.ndarray) -> int:
+    def _centre(self, free: np.ndarray) -> float:
         w = free.shape[0]
-        return int(free[w // 3: w - w // 3].min())
+        return float(free[w // 3: w - w // 3].min())
 
     def _drive(self, free: np.ndarray) -> int:
         """Forward on open floor, arcs past obstacles to the freer side, turns when blocked."""
         w = free.shape[0]
         left, centre, right = float(free[: w // 3].mean()), self._centre(free), float(free[w - w // 3:].mean())
-        if centre >= self.config.clear_rows:
+        if centre >= self.config.clear_range:
             self._turn_side = TURN_LEFT if left >= right else TURN_RIGHT
             error = _wrap(self._goal_heading - self._pose[2])
             side = left if error > 0 else right
-            if abs(error) > self.config.heading_slack and side >= self.config.clear_rows:
+            if abs(error) > self.config.heading_slack and side >= self.config.clear_range:
                 # Open ahead and on that side: bend back towards the chosen heading.
                 return FORWARD_LEFT if error > 0 else FORWARD_RIGHT
             return FORWARD
         if self._last_action not in (TURN_LEFT, TURN_RIGHT):
             self._turn_side = TURN_LEFT if left >= right else TURN_RIGHT  # keep a started turn's side
-        if centre < self.config.blocked_rows:
+        if centre < self.config.blocked_range:
             return self._turn_side
         return FORWARD_LEFT if self._turn_side == TURN_LEFT else FORWARD_RIGHT
 

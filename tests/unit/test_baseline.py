@@ -5,22 +5,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sar_agent.baseline import BaselineConfig, VictimSeeker
+from sar_agent.baseline import BaselineConfig, VictimSeeker, blurred, free_range, victim_mask
 from sar_agent.task import ACTIONS
 
 FORWARD, FORWARD_LEFT, FORWARD_RIGHT, TURN_LEFT, TURN_RIGHT = (
     [a.name for a in ACTIONS].index(n) for n in ("forward", "forward_left", "forward_right", "turn_left",
                                                    "turn_right"))
 H, W = 39, 52
-FLOOR, WALL, BOX = (140, 135, 128), (60, 80, 200), (158, 115, 64)
+FLOOR, WALL, BOX, SKY = (140, 135, 128), (60, 80, 200), (158, 115, 64), (255, 255, 255)
 
 
 def scene(victim_column: int | None = None, colour: tuple[int, int, int] = (230, 25, 25)) -> np.ndarray:
-    """Open floor below a far wall (the horizon at row 18), optionally a 4x3 victim at a column."""
+    """Open floor up to a wall about 2 m away (its top 2 rows above the horizon, row 19, under the
+    white sky; its foot a row below), optionally a 4x3 victim at a column."""
     frame = np.empty((H, W, 3), np.uint8)
-    frame[:18], frame[18:] = WALL, FLOOR
+    frame[:17], frame[17:20], frame[20:] = SKY, WALL, FLOOR
     if victim_column is not None:
-        frame[17:20, victim_column - 2: victim_column + 2] = colour
+        frame[18:21, victim_column - 2: victim_column + 2] = colour
     return frame
 
 
@@ -31,7 +32,7 @@ def looking_around(seeker: VictimSeeker) -> None:
 
 
 @pytest.mark.parametrize("changes", [{"red_excess": 0.0}, {"red_excess": 1.2}, {"centred": 0.7},
-                                     {"blocked_rows": 10, "clear_rows": 9}, {"spin_turns": 0},
+                                     {"blocked_range": 0.4, "clear_range": 0.3}, {"spin_turns": 0},
                                      {"floor_tolerance": 0.0}, {"victim_memory": -1}])
 def test_config_rejects_nonsense(changes: dict) -> None:
     with pytest.raises(ValueError):
@@ -122,6 +123,7 @@ def test_deterministic_and_reset_clears_memory() -> None:
 def test_other_frame_sizes() -> None:
     seeker = VictimSeeker()
     small = np.zeros((12, 16, 3), np.uint8) + np.array(FLOOR, np.uint8)
+    small[:5] = SKY
     small[5:7, 12:14] = (230, 25, 25)
     seeker.act(small)
     assert seeker.act(small) in {TURN_RIGHT, FORWARD_RIGHT}
@@ -142,3 +144,18 @@ def test_reaches_the_victim_in_one_arena() -> None:
         assert terminated
     finally:
         env.close()
+
+
+def test_a_wall_of_the_floors_colour_is_ranged_by_its_top_edge() -> None:
+    """Grey walls look like the floor: the floor-colour run sees no foot, but the sky ends at the
+    wall's top (row 8 once the 3x3 blur spreads it), 11 rows above the horizon (row 19):
+    (0.1 - 0.028) m x 58.3 px / 11 rows = 0.38 m away."""
+    frame = np.empty((H, W, 3), np.uint8)
+    frame[:9], frame[9:] = SKY, FLOOR
+    image = blurred(frame)
+    config = BaselineConfig()
+    ranges = free_range(image, np.array(FLOOR, np.float32), victim_mask(image, config), config)
+    assert ranges[5:-5] == pytest.approx(0.38, abs=0.01)
+    open_floor = blurred(scene())
+    far = free_range(open_floor, np.array(FLOOR, np.float32), victim_mask(open_floor, config), config)
+    assert far.min() > 1.2  # the wall about 2 m away in scene(), its edges blurred by a row
