@@ -12,7 +12,7 @@ from __future__ import annotations
 import sys
 import threading
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -52,8 +52,7 @@ from sar_msgs_py.parameters import ParameterSpec, declare
 from sar_sim.arena import LAYOUTS, PAPER_LAYOUT
 from sar_sim.randomization import SHIFTS
 
-ALL_SHIFTS, NOMINAL = "all", "nominal"
-ALL_LAYOUTS = "all"
+ALL_SHIFTS, NOMINAL = "all", "nominal"  # "all" is every layout too
 EXIT_DONE, EXIT_FAILED, EXIT_NEEDS_USER, EXIT_INTERRUPTED = 0, 1, 2, 130
 # Failures a restart cannot cure: a parameter or checkpoint that does not fit, a file that cannot
 # be written, another graph on the ROS domain, another process running the same mode in the run folder.
@@ -73,28 +72,28 @@ def robot_list(value: Any) -> list[str]:
     return namespaces
 
 
-def shift_list(value: str) -> list[str]:
-    """-p shift: '' (nominal), a shift, a comma-separated list (``nominal`` for the unshifted
-    evaluation), or ``all``: nominal, then every shift of the suite. One evaluation each, in order."""
-    names = ["", *SHIFTS] if value == ALL_SHIFTS else [v.strip() for v in value.split(",")]
-    names = ["" if name == NOMINAL else name for name in names]
-    unknown = [name for name in names if name and name not in SHIFTS]
+def evaluation_list(value: str, known: Mapping[str, Any], what: str, default: str) -> list[str]:
+    """-p shift / -p layout: '' (the default condition), one name, a comma-separated list (``default``
+    names the default condition too), or ``all``: the default, then every other. One evaluation each,
+    in order; the default is '' in the list."""
+    others = [name for name in known if name != default]
+    names = [default, *others] if value == ALL_SHIFTS else [v.strip() for v in value.split(",")]
+    names = ["" if name == default else name for name in names]
+    unknown = [name for name in names if name and name not in known]
     if unknown or len(set(names)) != len(names):
-        raise ValueError(f"shift must be '', {ALL_SHIFTS}, or a list of distinct shifts of {', '.join(SHIFTS)} "
-                         f"(and {NOMINAL}), got '{value}'")
+        raise ValueError(f"{what} must be '', {ALL_SHIFTS}, or a list of distinct names of {', '.join(others)} "
+                         f"(and {default}), got '{value}'")
     return names
+
+
+def shift_list(value: str) -> list[str]:
+    """-p shift: nominal, then every shift of the suite with ``all``."""
+    return evaluation_list(value, SHIFTS, "shift", NOMINAL)
 
 
 def layout_list(value: str) -> list[str]:
-    """-p layout: '' (the paper's), a layout, a comma-separated list, or ``all``: every layout, the
-    paper's first. One evaluation each (each with every shift of -p shift), in order."""
-    names = list(LAYOUTS) if value == ALL_LAYOUTS else [v.strip() for v in value.split(",")]
-    names = ["" if name == PAPER_LAYOUT else name for name in names]
-    unknown = [name for name in names if name and name not in LAYOUTS]
-    if unknown or len(set(names)) != len(names):
-        raise ValueError(f"layout must be '', {ALL_LAYOUTS}, or a list of distinct layouts of {', '.join(LAYOUTS)}, "
-                         f"got '{value}'")
-    return names
+    """-p layout: the paper's, then every other layout with ``all``; each with every shift of -p shift."""
+    return evaluation_list(value, LAYOUTS, "layout", PAPER_LAYOUT)
 
 
 STATUS_PERIOD_SEC = 1.0
@@ -129,7 +128,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   f"of them and '{NOMINAL}', or '{ALL_SHIFTS}' (nominal, then every shift): one evaluation each"),
     ParameterSpec("layout", "", "where the victim and the robot go (" + " | ".join(LAYOUTS) + "; '' = "
                   f"{PAPER_LAYOUT}): train: the learner's training layout instead of the preset's; otherwise a "
-                  f"layout, a comma-separated list or '{ALL_LAYOUTS}': one evaluation each, each with every shift"),
+                  f"layout, a comma-separated list or '{ALL_SHIFTS}': one evaluation each, each with every shift"),
     ParameterSpec("robots", "", "namespaces of several robots stepped together by this one learner, comma-separated "
                   "(/robot0,/robot1) or a list; '' = one robot, in the node's own namespace", any_type=True),
     ParameterSpec("round_episodes", 0, "several robots: episodes handed out between two checkpoints (never across "

@@ -795,8 +795,7 @@ class DQNLearner:
         if self.aux_size:
             assert batch.aux_targets is not None
             loss = loss + self.cfg.aux_weight * auxiliary_loss(aux_predictions, batch.aux_targets)
-        if self.cfg.demo_episodes:
-            assert batch.demonstration is not None
+        if self.cfg.demo_episodes and batch.demonstration is not None:  # None: a batch made by hand
             loss = loss + self.cfg.demo_weight * large_margin_loss(q_values, batch.actions, batch.demonstration,
                                                                    self.cfg.demo_margin)
         return self._optimize(loss)

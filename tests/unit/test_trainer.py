@@ -17,6 +17,7 @@ import torch
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import epsilon_at
 from sar_agent.envs import DirectEnv
+from sar_agent.presets import make_config
 from sar_agent.tables import markdown, rate, summarize, table1, table2, table2_cells
 from sar_agent.task import victim_targets
 from sar_agent.trainer import (
@@ -607,6 +608,12 @@ def test_export_policy_script_ships_the_online_weights_and_config(trained: dict[
     assert shipped["learner"]["config"] == full["config"]
     assert all(torch.equal(shipped["learner"]["online"][k], v) for k, v in full["online"].items())
     assert export.main([str(tmp_path / "nothing"), str(tmp_path / "out"), "--command", "x", "--commit", "y"]) == 2
+    # A run ships as a product preset only if it was trained with exactly the preset's fields.
+    assert export.main([str(trained["out"]), str(tmp_path / "as_paper"), "--command", "x", "--commit", "y",
+                        "--preset", "paper"]) == 2
+    experiment = {"learner": {"config": {**make_config("strong_nature", seed=3).to_dict(), "preset": "trial"}}}
+    shipped_as = export.as_preset(experiment, "strong_nature")["learner"]["config"]
+    assert shipped_as == make_config("strong_nature", seed=3).to_dict()
 
 
 # --- demonstrations from the baseline controller (DQfD) ------------------------------------------
