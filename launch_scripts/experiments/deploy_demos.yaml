@@ -1,7 +1,7 @@
 # Experiment deploy_demos. Reproduce: launch_scripts/paper_protocol.sh deploy_demos runs/deploy_demos
 tested: 'strong_nature on the anywhere layout, its first 50 episodes driven by the baseline controller and kept in replay with a large-margin loss (DQfD), 3000 pre-training steps, epsilon 0.3 -> 0.05 per part'
-outcome: 'pending'
-measured: 2026-12-19, ee65f52
+outcome: 'worse than its teacher: seed 0 greedy 20 % paper, 20 % swapped on the 40 validation arenas (the baseline controller: 52.5 %, 65 %); training 71.5 % successful, 226 970 env steps'
+measured: 2026-12-19, 373ebd8
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
