@@ -130,9 +130,8 @@ def headline(runs: list[Run]) -> list[str]:
 
 def _mode_of(members: list[Run]) -> str:
     """eval, or baseline for a folder of the hand-written controller's evaluations."""
-    stems = [stem for run in members for stem in run.evaluations]
-    return "eval" if any(s.startswith("eval_") for s in stems) or not any(s.startswith("baseline_") for s in stems) \
-        else "baseline"
+    modes = {stem.split("_")[0] for run in members for stem in run.evaluations}
+    return "baseline" if "baseline" in modes and "eval" not in modes else "eval"
 
 
 def shift_table(runs: list[Run], episodes: int, split: str = "validation") -> list[str]:

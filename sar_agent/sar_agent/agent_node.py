@@ -52,7 +52,7 @@ from sar_msgs_py.parameters import ParameterSpec, declare
 from sar_sim.arena import LAYOUTS, PAPER_LAYOUT
 from sar_sim.randomization import SHIFTS
 
-ALL_SHIFTS, NOMINAL = "all", "nominal"  # "all" is every layout too
+ALL_CONDITIONS, NOMINAL = "all", "nominal"  # -p shift:=all, -p layout:=all
 EXIT_DONE, EXIT_FAILED, EXIT_NEEDS_USER, EXIT_INTERRUPTED = 0, 1, 2, 130
 # Failures a restart cannot cure: a parameter or checkpoint that does not fit, a file that cannot
 # be written, another graph on the ROS domain, another process running the same mode in the run folder.
@@ -77,11 +77,11 @@ def evaluation_list(value: str, known: Mapping[str, Any], what: str, default: st
     names the default condition too), or ``all``: the default, then every other. One evaluation each,
     in order; the default is '' in the list."""
     others = [name for name in known if name != default]
-    names = [default, *others] if value == ALL_SHIFTS else [v.strip() for v in value.split(",")]
+    names = [default, *others] if value == ALL_CONDITIONS else [v.strip() for v in value.split(",")]
     names = ["" if name == default else name for name in names]
     unknown = [name for name in names if name and name not in known]
     if unknown or len(set(names)) != len(names):
-        raise ValueError(f"{what} must be '', {ALL_SHIFTS}, or a list of distinct names of {', '.join(others)} "
+        raise ValueError(f"{what} must be '', {ALL_CONDITIONS}, or a list of distinct names of {', '.join(others)} "
                          f"(and {default}), got '{value}'")
     return names
 
@@ -125,10 +125,10 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "held out from every choice)"),
     ParameterSpec("eval_epsilon", _RUN.eval_epsilon, "exploration in evaluation (0: greedy)", 0.0, 1.0),
     ParameterSpec("shift", "", "eval: the simulator's shift (" + " | ".join(SHIFTS) + "), a comma-separated list "
-                  f"of them and '{NOMINAL}', or '{ALL_SHIFTS}' (nominal, then every shift): one evaluation each"),
+                  f"of them and '{NOMINAL}', or '{ALL_CONDITIONS}' (nominal, then every shift): one evaluation each"),
     ParameterSpec("layout", "", "where the victim and the robot go (" + " | ".join(LAYOUTS) + "; '' = "
                   f"{PAPER_LAYOUT}): train: the learner's training layout instead of the preset's; otherwise a "
-                  f"layout, a comma-separated list or '{ALL_SHIFTS}': one evaluation each, each with every shift"),
+                  f"layout, a comma-separated list or '{ALL_CONDITIONS}': one evaluation each, each with every shift"),
     ParameterSpec("robots", "", "namespaces of several robots stepped together by this one learner, comma-separated "
                   "(/robot0,/robot1) or a list; '' = one robot, in the node's own namespace", any_type=True),
     ParameterSpec("round_episodes", 0, "several robots: episodes handed out between two checkpoints (never across "

@@ -109,7 +109,7 @@ def free_range(image: np.ndarray, floor: np.ndarray, victim: np.ndarray, config:
     foot_row = height - 1 - np.where(blocked.any(axis=0), np.argmax(blocked, axis=0), height)
     below = np.maximum(foot_row - horizon, 1e-3)
     by_foot = np.where(foot_row > horizon, CAMERA_HEIGHT_M * focal / below, FAR_M)
-    solid = ~(image.min(axis=2) >= config.sky_level)  # top row first
+    solid = image.min(axis=2) < config.sky_level  # not sky; top row first
     top_row = np.where(solid.any(axis=0), np.argmax(solid, axis=0), height)
     above = horizon - top_row
     by_top = np.where(above > 0, (OBSTACLE_HEIGHT_M - CAMERA_HEIGHT_M) * focal / np.maximum(above, 1e-3), FAR_M)
@@ -136,7 +136,7 @@ class VictimSeeker:
         self._since_seen = 10**6  # steps since the victim was last seen
         self._victim_nearest = True  # nothing seen in front of the victim
         self._spin_left = self.config.spin_turns  # start with a look around
-        self._spin_depths: list[float] = []  # openness (free rows) seen at each turn of the spin
+        self._spin_depths: list[float] = []  # openness (range, m) seen at each turn of the spin
         self._spin_headings: list[float] = []  # and the dead-reckoned heading it was seen at
         self._head_turns = 0  # turns still to make towards the heading the spin chose
         self._wander_left = 0

@@ -32,26 +32,17 @@ def observation_space(height: int, width: int) -> gym.spaces.Box:
     return gym.spaces.Box(low=0, high=255, shape=(height, width, 3), dtype=np.uint8)
 
 
-def appearance_options(options: dict[str, Any] | None) -> tuple[str, str]:
-    """``options={"randomization": name, "shift": name}``: how the episode's arena looks ('' = the
-    simulator's own randomization, no shift)."""
-    options = options or {}
-    return str(options.get("randomization", "")), str(options.get("shift", ""))
-
-
-def layout_option(options: dict[str, Any] | None) -> str:
-    """``options={"layout": name}``: where the episode's victim and robot go (sar_sim.arena.LAYOUTS;
-    '' = the simulator's own, the paper's unless it is set otherwise)."""
-    return str((options or {}).get("layout", ""))
-
-
 # The simulator's string parameters an episode's options set, in the order they are sent.
 ARENA_SETTINGS = ("layout", "randomization", "shift")
 
 
 def arena_settings(options: dict[str, Any] | None) -> tuple[str, str, str]:
-    """The episode's (layout, randomization, shift), '' for each one the options leave unset."""
-    return (layout_option(options), *appearance_options(options))
+    """``options={"layout": name, "randomization": name, "shift": name}``: where the episode's victim
+    and robot go (sar_sim.arena.LAYOUTS) and how its arena looks; '' for each one the options leave
+    unset: the simulator's own (the paper's layout, its own randomization, no shift)."""
+    options = options or {}
+    layout, randomization, shift = (str(options.get(name, "")) for name in ARENA_SETTINGS)
+    return layout, randomization, shift
 
 
 def task_for_episode(task: TaskConfig, options: dict[str, Any] | None) -> TaskConfig:
@@ -105,8 +96,8 @@ class DirectEnv(gym.Env):
               ) -> tuple[Observation, dict[str, Any]]:
         super().reset(seed=seed)
         arena_seed, arena_index = self._arenas.choose(seed, options)
-        layout = generate_arena(self.sim_config.arena, arena_seed, arena_index, layout_option(options))
-        randomization, shift = appearance_options(options)
+        layout_name, randomization, shift = arena_settings(options)
+        layout = generate_arena(self.sim_config.arena, arena_seed, arena_index, layout_name)
         self._world.reset(layout, appearance_for(self.sim_config, arena_seed, arena_index,
                                                  randomization_named(randomization) if randomization else None,
                                                  shift))
