@@ -1,6 +1,6 @@
 """Train on DirectEnv with a tiny config, resumably (used by tests/unit/test_resume.py).
 
-    python tests/train_direct_script.py OUTPUT_DIR EPISODES [sync|async]
+    python tests/train_direct_script.py OUTPUT_DIR EPISODES [sync|async|teacher]
 
 Prints and flushes one line per step ("step EPISODE STEP") and per finished episode ("episode EPISODE
 done", after its checkpoint is written), so a test can kill it at a known point.
@@ -21,10 +21,13 @@ MAX_STEPS = 25
 
 
 def tiny_config(update: str = "sync") -> DQNConfig:
+    """``update``: sync, async (async_update) or teacher (sync, the planner labelling every step and
+    taking some: teacher_labels, teacher_mix)."""
     # buffer_size below the run's 200 steps: the ring wraps and journal segments retire.
+    teacher = dict(teacher="planner", teacher_labels=True, teacher_mix=1.0, teacher_mix_episodes=16)
     return make_config("paper", learning_starts=20, buffer_size=120, batch_size=8, target_update_interval=50,
                        episodes_per_part=EPISODES_PER_PART, epsilon_decay_episodes=2, torch_threads=1,
-                       async_update=update == "async")
+                       async_update=update == "async", **(teacher if update == "teacher" else {}))
 
 
 def run_config(output_dir: Path, episodes: int) -> RunConfig:

@@ -42,3 +42,7 @@ learner:
   demo_margin: 0.8
   demo_weight: 1.0
   demo_pretrain_steps: 0
+  teacher: baseline
+  teacher_labels: false
+  teacher_mix: 0.0
+  teacher_mix_episodes: 0

@@ -45,6 +45,9 @@ MIN_IMAGE_SIDE = 17
 TD_LOSSES: Mapping[str, Callable[..., torch.Tensor]] = MappingProxyType({"huber": F.smooth_l1_loss, "mse": F.mse_loss})
 # The encoders QNetwork can take, and the smallest image side each one's valid convolutions allow.
 ENCODERS: Mapping[str, int] = MappingProxyType({"small": MIN_IMAGE_SIDE, "nature": 36})
+# Who may teach (DQNConfig.teacher): the camera-only controller, or the planner over the true map.
+BASELINE_TEACHER, PLANNER_TEACHER = "baseline", "planner"
+TEACHERS = (BASELINE_TEACHER, PLANNER_TEACHER)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -166,6 +169,22 @@ class DQNConfig:
     # that imitates the controller instead of from random weights. The target net is copied every
     # target_update_interval // train_frequency of them, the ratio of updates to copies of training.
     demo_pretrain_steps: int = 0
+    # Who teaches: ``baseline`` (the camera-only controller, sar_agent.baseline) or ``planner`` (a
+    # shortest-path planner over the true map, sar_agent.planner: it reads the arena, the robot's
+    # pose and the victim's, so it can teach in simulation only). It drives the demo_episodes and,
+    # the planner only, labels and mixes below.
+    teacher: str = "baseline"
+    # DAgger (Ross et al. 2011) inside DQN: the planner labels every training step with the action it
+    # would take from the robot's pose there, and the large margin loss (demo_margin, demo_weight)
+    # pulls the labelled action up in every labelled sample. Why: demonstrations alone cover only the
+    # teacher's own states; a student that strays learns nothing about getting back, while labels on
+    # the student's own states do teach it (the teacher knows the way from anywhere).
+    teacher_labels: bool = False
+    # The chance that a training step takes the planner's action instead of the student's
+    # (epsilon-greedy) one, falling linearly to 0 at episode teacher_mix_episodes: DAgger's beta,
+    # so early episodes reach the victim and replay holds the way there from the start.
+    teacher_mix: float = 0.0
+    teacher_mix_episodes: int = 0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -273,11 +292,23 @@ def _config_problems(cfg: DQNConfig) -> list[str]:
           f"demo_pretrain_steps must be an int >= 0, got {cfg.demo_pretrain_steps!r}")
     check(cfg.demo_pretrain_steps == 0 or cfg.demo_episodes > 0,
           "demo_pretrain_steps must be 0 without demonstrations (demo_episodes = 0): there is nothing to pre-train on")
+    check(cfg.teacher in TEACHERS, f"teacher must be one of {', '.join(TEACHERS)}, got {cfg.teacher!r}")
+    check(isinstance(cfg.teacher_labels, bool), f"teacher_labels must be a bool, got {cfg.teacher_labels!r}")
+    check(math.isfinite(cfg.teacher_mix) and 0.0 <= cfg.teacher_mix <= 1.0,
+          f"teacher_mix must be in [0, 1], got {cfg.teacher_mix}")
+    check(isinstance(cfg.teacher_mix_episodes, int) and cfg.teacher_mix_episodes >= 0,
+          f"teacher_mix_episodes must be an int >= 0, got {cfg.teacher_mix_episodes!r}")
+    check((cfg.teacher_mix > 0) == (cfg.teacher_mix_episodes > 0),
+          "teacher_mix and teacher_mix_episodes must be both 0 or both > 0")
+    if cfg.teacher_labels or cfg.teacher_mix:
+        check(cfg.teacher == PLANNER_TEACHER, "teacher_labels and teacher_mix need teacher 'planner' (the baseline "
+              "acts on its own episode's frames, so it cannot label another policy's steps)")
     if cfg.memory_size:  # what the recurrent path does not implement
         check(cfg.aux_weight == 0, "aux_weight must be 0 with memory_size > 0 (no auxiliary head on a recurrent net)")
         check(cfg.augment_shift == 0, "augment_shift must be 0 with memory_size > 0 (no shifts of sequences)")
         check(cfg.demo_episodes == 0,
               "demo_episodes must be 0 with memory_size > 0 (sequences do not skip the demonstrations' slots)")
+        check(not cfg.teacher_labels, "teacher_labels must be false with memory_size > 0 (no labels in sequences)")
     check(isinstance(cfg.seed, int) and cfg.seed >= 0, f"seed must be an int >= 0, got {cfg.seed!r}")
     return problems
 
@@ -508,7 +539,8 @@ class PendingStep(NamedTuple):
     action: int
     reward: float  # already less step_cost and multiplied by reward_scale
     aux_target: np.ndarray | None = None  # the observation's auxiliary targets (aux_weight > 0)
-    demonstration: bool = False  # the baseline controller's step (DQNConfig.demo_episodes)
+    demonstration: bool = False  # the teacher's step (DQNConfig.demo_episodes)
+    teacher_action: int = -1  # the planner's label for obs (DQNConfig.teacher_labels); -1: none
 
 
 class NStepReturns:
@@ -548,14 +580,16 @@ class NStepReturns:
         discount = self.gamma ** len(self.pending) if bootstrap else 0.0
         oldest = self.pending.popleft()
         self.replay.add(oldest.obs, oldest.action, discounted_return, self.last_next_obs, discount, oldest.aux_target,
-                        previous=self.last_stored, demonstration=oldest.demonstration)
+                        previous=self.last_stored, demonstration=oldest.demonstration,
+                        teacher_action=oldest.teacher_action)
         self.last_stored = self.replay.total_added - 1
 
     def state_dict(self) -> dict[str, Any]:
         return {
             "steps": [{"obs": torch.from_numpy(step.obs.copy()), "action": step.action, "reward": step.reward,
                        **({} if step.aux_target is None else {"aux_target": torch.from_numpy(step.aux_target.copy())}),
-                       **({"demonstration": True} if step.demonstration else {})}
+                       **({"demonstration": True} if step.demonstration else {}),
+                       **({"teacher_action": step.teacher_action} if step.teacher_action >= 0 else {})}
                       for step in self.pending],
             "last_next_obs": None if self.last_next_obs is None else torch.from_numpy(self.last_next_obs.copy()),
             "last_stored": self.last_stored,
@@ -564,7 +598,8 @@ class NStepReturns:
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.pending = deque(PendingStep(step["obs"].numpy().copy(), int(step["action"]), float(step["reward"]),
                                          step["aux_target"].numpy().copy() if "aux_target" in step else None,
-                                         bool(step.get("demonstration", False)))
+                                         bool(step.get("demonstration", False)),
+                                         int(step.get("teacher_action", -1)))
                              for step in state["steps"])
         last = state["last_next_obs"]
         self.last_next_obs = None if last is None else last.numpy().copy()
@@ -620,7 +655,7 @@ class DQNLearner:
         self.act_rng = np.random.default_rng(act_seed)
         self.augment_rng = np.random.default_rng(augment_seed)  # draws only in train_step, one update at a time
         self.replay = ReplayBuffer(cfg.buffer_size, cfg.observation_shape, replay_seed, self.aux_size,
-                                   sequences=cfg.memory_size > 0)
+                                   sequences=cfg.memory_size > 0, labels=cfg.teacher_labels)
         self.returns = NStepReturns(cfg.n_step, cfg.gamma, self.replay)
         # Several robots in one run: one n-step stream per robot (robot 0's is ``returns``). Each
         # stream is empty between episodes, which is when checkpoints are written.
@@ -688,12 +723,14 @@ class DQNLearner:
         robot: int = 0,
         aux_target: tuple[float, ...] | None = None,
         demonstration: bool = False,
+        teacher_action: int | None = None,
     ) -> None:
         """Feed one env transition; n-step transitions go to replay when complete. ``stalled``: the
         robot neither moved nor turned in it (task.stalled), which costs ``stall_penalty``;
         ``robot``: which of several robots stepping at once took it (each has its own n-step stream);
         ``aux_target``: task.victim_targets at ``obs`` (used with aux_weight > 0; None: unknown);
-        ``demonstration``: the baseline controller chose the action (demo_episodes), replay keeps it for good."""
+        ``demonstration``: the teacher chose the action (demo_episodes), replay keeps it for good;
+        ``teacher_action``: the planner's label for ``obs`` (teacher_labels; None: no label)."""
         self._check_obs(obs, "obs")
         self._check_obs(next_obs, "next_obs")
         if not 0 <= action < self.cfg.num_actions:
@@ -707,7 +744,12 @@ class DQNLearner:
             aux = np.asarray(aux_target, np.float32)
             if aux.shape != (self.aux_size,):
                 raise ValueError(f"aux_target must have {self.aux_size} values {AUX_TARGET_NAMES}, got {aux.shape}")
-        step = PendingStep(np.array(obs, dtype=np.uint8), int(action), learned_reward, aux, demonstration)
+        label = -1
+        if teacher_action is not None and self.cfg.teacher_labels:
+            if not 0 <= teacher_action < self.cfg.num_actions:
+                raise ValueError(f"teacher_action {teacher_action} outside [0, {self.cfg.num_actions})")
+            label = int(teacher_action)
+        step = PendingStep(np.array(obs, dtype=np.uint8), int(action), learned_reward, aux, demonstration, label)
         self._stream(robot).add(step, next_obs, terminated, truncated)
         self.env_steps += 1
         if terminated or truncated:
@@ -795,7 +837,11 @@ class DQNLearner:
         if self.aux_size:
             assert batch.aux_targets is not None
             loss = loss + self.cfg.aux_weight * auxiliary_loss(aux_predictions, batch.aux_targets)
-        if self.cfg.demo_episodes and batch.demonstration is not None:  # None: a batch made by hand
+        if self.cfg.teacher_labels and batch.teacher_actions is not None:  # None: a batch made by hand
+            labelled = batch.teacher_actions >= 0
+            loss = loss + self.cfg.demo_weight * large_margin_loss(q_values, batch.teacher_actions.clamp(min=0),
+                                                                   labelled, self.cfg.demo_margin)
+        elif self.cfg.demo_episodes and batch.demonstration is not None:
             loss = loss + self.cfg.demo_weight * large_margin_loss(q_values, batch.actions, batch.demonstration,
                                                                    self.cfg.demo_margin)
         return self._optimize(loss)

@@ -10,6 +10,9 @@ With ``aux_size`` > 0 each transition also carries a float32 vector of auxiliary
 observation (ground truth the network learns to predict beside its Q-values, e.g. where the victim
 is); NaN where the ground truth was unknown. Without, nothing about it is stored or written.
 
+With ``labels`` each transition also carries a teacher's action for its observation (DAgger's
+label: what the planner would do there; -1 where there was none), stored and written the same way.
+
 Transitions carry a global index ``g`` (0, 1, 2, ... over the whole run); transition ``g``
 lives in ring slot ``g % capacity`` (``slots``). The journal relies on this to put restored
 transitions back at exactly their original slots.
@@ -49,6 +52,7 @@ class ReplayBatch(NamedTuple):
     discounts: torch.Tensor
     aux_targets: torch.Tensor | None = None  # N, aux_size float32 (NaN: unknown); None without aux targets
     demonstration: torch.Tensor | None = None  # N bool: a demonstration's transition; None in a batch made by hand
+    teacher_actions: torch.Tensor | None = None  # N int64, the planner's label (-1: none); None without labels
 
 
 class SequenceBatch(NamedTuple):
@@ -88,15 +92,17 @@ class ReplayBuffer:
     """SB3-style ring buffer with separate obs/next_obs arrays (simple, memory is fine)."""
 
     def __init__(self, capacity: int, obs_shape: tuple[int, int, int], seed: int | np.random.SeedSequence,
-                 aux_size: int = 0, sequences: bool = False) -> None:
+                 aux_size: int = 0, sequences: bool = False, labels: bool = False) -> None:
         if capacity < 1:
             raise ValueError(f"replay capacity must be >= 1, got {capacity}")
         if aux_size < 0:
             raise ValueError(f"aux_size must be >= 0, got {aux_size}")
         self.aux_size = int(aux_size)
         self.sequences = bool(sequences)
+        self.labels = bool(labels)
         self.storage_fields = (_STORAGE_FIELDS + (("aux_targets",) if self.aux_size else ())
-                               + (("previous",) if self.sequences else ()))
+                               + (("previous",) if self.sequences else ())
+                               + (("teacher_actions",) if self.labels else ()))
         self.capacity = int(capacity)
         self.obs_shape = tuple(int(s) for s in obs_shape)
         self.observations = np.zeros((self.capacity, *self.obs_shape), dtype=np.uint8)
@@ -106,6 +112,7 @@ class ReplayBuffer:
         self.discounts = np.zeros(self.capacity, dtype=np.float32)
         self.aux_targets = np.full((self.capacity, self.aux_size), np.nan, dtype=np.float32)
         self.previous = np.full(self.capacity if self.sequences else 0, -1, dtype=np.int64)
+        self.teacher_actions = np.full(self.capacity if self.labels else 0, -1, dtype=np.int64)
         self.pos = 0
         self.full = False
         self.total_added = 0
@@ -123,14 +130,18 @@ class ReplayBuffer:
         return self.capacity if self.full else self.pos
 
     def add(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, discount: float,
-            aux_target: np.ndarray | None = None, previous: int = -1, demonstration: bool = False) -> None:
+            aux_target: np.ndarray | None = None, previous: int = -1, demonstration: bool = False,
+            teacher_action: int = -1) -> None:
         """Store one transition; ``previous``: the global index of the transition before it in its
         episode (-1: its first step), kept only by a buffer with ``sequences``; ``demonstration``: keep
-        it for good (only before any other transition)."""
+        it for good (only before any other transition); ``teacher_action``: a teacher's label for
+        ``obs`` (-1: none), kept only by a buffer with ``labels``."""
         if demonstration:
             self._check_demonstration()
         if self.sequences:
             self.previous[self.pos] = previous
+        if self.labels:
+            self.teacher_actions[self.pos] = teacher_action
         if self.aux_size:
             self.aux_targets[self.pos] = np.nan if aux_target is None else aux_target
         self.observations[self.pos] = obs
@@ -161,7 +172,8 @@ class ReplayBuffer:
         indices = self.rng.integers(0, len(self), size=batch_size)
         return ReplayBatch(**self._transitions_at(indices),
                            aux_targets=torch.from_numpy(self.aux_targets[indices]) if self.aux_size else None,
-                           demonstration=torch.from_numpy(indices < self.demonstrations))
+                           demonstration=torch.from_numpy(indices < self.demonstrations),
+                           teacher_actions=torch.from_numpy(self.teacher_actions[indices]) if self.labels else None)
 
     def _transitions_at(self, slots: np.ndarray) -> dict[str, torch.Tensor]:
         """The five transition fields at ``slots`` (any shape of slot indices), as tensors."""
@@ -232,6 +244,8 @@ class ReplayBuffer:
             state["sequences"] = True
         if self.demonstrations:  # likewise
             state["demonstrations"] = self.demonstrations
+        if self.labels:  # likewise
+            state["labels"] = True
         if include_storage:
             # Copies: the state is a snapshot, the live arrays keep changing.
             state["storage"] = {name: torch.from_numpy(getattr(self, name).copy()) for name in self.storage_fields}
@@ -242,12 +256,13 @@ class ReplayBuffer:
         and the caller (ReplayJournal.restore) refills them."""
         aux_size = int(state.get("aux_size", 0))  # absent from states that predate auxiliary targets
         sequences = bool(state.get("sequences", False))  # and sequences
+        labels = bool(state.get("labels", False))  # and labels
         if (int(state["capacity"]) != self.capacity or tuple(state["obs_shape"]) != self.obs_shape
-                or aux_size != self.aux_size or sequences != self.sequences):
+                or aux_size != self.aux_size or sequences != self.sequences or labels != self.labels):
             raise ValueError(
                 f"replay state is for capacity={state['capacity']} obs_shape={tuple(state['obs_shape'])} "
-                f"aux_size={aux_size} sequences={sequences}, buffer has capacity={self.capacity} "
-                f"obs_shape={self.obs_shape} aux_size={self.aux_size} sequences={self.sequences}"
+                f"aux_size={aux_size} sequences={sequences} labels={labels}, buffer has capacity={self.capacity} "
+                f"obs_shape={self.obs_shape} aux_size={self.aux_size} sequences={self.sequences} labels={self.labels}"
             )
         self.pos = int(state["pos"])
         self.full = bool(state["full"])
@@ -261,7 +276,7 @@ class ReplayBuffer:
         for name in self.storage_fields:
             array = getattr(self, name)
             if storage is None:
-                array.fill({"aux_targets": np.nan, "previous": -1}.get(name, 0))
+                array.fill({"aux_targets": np.nan, "previous": -1, "teacher_actions": -1}.get(name, 0))
             else:
                 array[...] = storage[name].numpy()
 

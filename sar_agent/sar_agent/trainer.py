@@ -23,7 +23,6 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from sar_agent.atomic import write_text_atomically
-from sar_agent.baseline import VictimSeeker
 from sar_agent.checkpoint import (
     generator_state,
     load_checkpoint,
@@ -36,6 +35,7 @@ from sar_agent.envs import SimulatorLost
 from sar_agent.replay import ReplayJournal
 from sar_agent.tables import number, rate, summarize, table1
 from sar_agent.task import stalled, victim_targets
+from sar_agent.teaching import Teachers
 from sar_sim.arena import LAYOUTS, PAPER_LAYOUT
 from sar_sim.randomization import SHIFTS
 
@@ -201,7 +201,8 @@ class _Transition(NamedTuple):
     stalled: bool  # the robot neither moved nor turned (task.stalled)
     robot: int
     aux_target: tuple[float, ...] | None  # task.victim_targets at obs, when the learner predicts them
-    demonstration: bool  # the baseline controller chose the action (DQNConfig.demo_episodes)
+    demonstration: bool  # the teacher chose the action (DQNConfig.demo_episodes)
+    teacher_action: int  # the planner's label for obs (DQNConfig.teacher_labels); -1: none
 
 
 @dataclass
@@ -467,7 +468,8 @@ class _Episode:
     success: bool = False
     losses: list[float] = field(default_factory=list)
     unfinished: _Transition | None = None  # the previous step, stored while the next one runs
-    demonstration: bool = False  # a training episode the baseline controller drives (DQNConfig.demo_episodes)
+    demonstration: bool = False  # a training episode the teacher drives (DQNConfig.demo_episodes)
+    teacher_action: int = -1  # the planner's label for obs (teacher_labels, teacher_mix); -1: none
 
 
 @dataclass
@@ -500,10 +502,8 @@ class Runner:
         self.files = RunFiles(self.run)
         self.selection = ModelSelection(self.dqn, self.run)
         self.learner = DQNLearner(self.dqn) if self.run.mode in (TRAIN, EVAL) else None
-        # baseline, and training's demonstration episodes: the hand-written camera-only controller, one
-        # per robot (it keeps a memory per episode).
-        controlled = self.run.mode == BASELINE or (self.run.mode == TRAIN and self.dqn.demo_episodes > 0)
-        self._seekers = [VictimSeeker() for _ in self.envs] if controlled else []
+        # baseline mode, and training's teachers (demonstrations, the planner's labels), one per robot.
+        self.teachers = Teachers(len(self.envs), self.run.mode == BASELINE, self.run.mode == TRAIN, self.dqn)
         self._random_actions = np.random.default_rng(np.random.SeedSequence([self.run.seed, 7]))
         self.next_episode = 0
         self.elapsed_s = 0.0  # wall s of the rounds done (what a run took; several robots run episodes at once)
@@ -758,12 +758,17 @@ class Runner:
 
     def _choose_actions(self, runs: list[_Episode]) -> None:
         """The next action of each episode under way, in robot order: the baseline controller's (baseline
-        mode, demonstrations), else one forward pass for all of them (``DQNLearner.act_batch``), each
-        robot drawing as if it acted alone."""
+        mode, its demonstrations), the planner's (its demonstrations, the steps teacher_mix gives it),
+        else one forward pass for all of them (``DQNLearner.act_batch``), each robot drawing as if it
+        acted alone. The planner labels every training step it can (teacher_labels)."""
         learned = []
         for run in runs:
-            if run.mode == BASELINE or run.demonstration:
-                run.action, run.q_values = self._seekers[run.robot].act(run.frames.latest()), []
+            run.teacher_action = self.teachers.planner_label(run.robot, run.mode == TRAIN, run.pose)
+            if run.mode == BASELINE or (run.demonstration and self.teachers.baseline_drives):
+                run.action, run.q_values = self.teachers.seeker_action(run.robot, run.frames.latest()), []
+            elif run.teacher_action >= 0 and (run.demonstration
+                                              or self.teachers.planner_takes(run.episode, run.steps)):
+                run.action, run.q_values = run.teacher_action, []
             elif self.learner is None:
                 run.action, run.q_values = int(self._random_actions.integers(self.envs[0].action_space.n)), []
             else:
@@ -827,10 +832,10 @@ class Runner:
                    # simulator itself is set up ('' : nominal unless its randomize.* say otherwise).
                    "randomization": self.learner.cfg.randomization if training else "",
                    "shift": self.run.shift if evaluating else ""}
-        if mode == BASELINE or demonstration:
-            self._seekers[robot].reset()
         self.hooks.on_episode_start(mode, episode, robot)  # first, so a recorder sees the reset too
         obs, info = self.envs[robot].reset(options=options)
+        self.teachers.begin(robot, training, demonstration, (arena_seed, episode, options["layout"]),
+                            info.get("victim"))
         frames = FrameStack(self.learner.cfg.frame_stack if self.learner else 1)
         obs = frames.reset(obs)
         # The first action comes with the other robots' (_choose_actions).
@@ -862,7 +867,7 @@ class Runner:
                                  StepRecord(run.mode, run.episode, run.steps, run.action, float(reward), run.epsilon,
                                             run.q_values, run.distance, self._stamp(run.robot, info), run.robot),
                                  run.pose is not None and next_pose is not None and stalled(run.pose, next_pose),
-                                 run.robot, self._aux_target(run), run.demonstration)
+                                 run.robot, self._aux_target(run), run.demonstration, run.teacher_action)
         run.pose, run.victim = next_pose, info.get("victim")
         if terminated or truncated:
             self._finish(transition, training)
@@ -937,7 +942,8 @@ class Runner:
         if training:
             self.learner.observe(transition.obs, transition.action, transition.reward, transition.next_obs,
                                  transition.terminated, transition.truncated, transition.stalled, transition.robot,
-                                 transition.aux_target, transition.demonstration)
+                                 transition.aux_target, transition.demonstration,
+                                 transition.teacher_action if transition.teacher_action >= 0 else None)
         self.hooks.on_step(transition.record)
 
     # --- persistence ----------------------------------------------------------------------

@@ -876,3 +876,41 @@ def test_pretraining_takes_its_steps_and_copies_the_target_on_trainings_schedule
     assert twin.pretrain() == losses  # deterministic
     assert not weights_equal(twin.online, DQNLearner(cfg).online)
     assert weights_equal(twin.actor, twin.online)  # async_update: acting takes the pre-trained weights
+
+
+# --- the planner's labels (teacher_labels) --------------------------------------------------------
+@pytest.mark.parametrize("preset", ["paper", "strong"])
+def test_train_step_adds_the_margin_loss_of_every_labelled_sample(preset: str) -> None:
+    teacher = dict(teacher="planner", teacher_labels=True, demo_weight=0.5, demo_margin=0.3)
+    learner = DQNLearner(small_config(preset, **teacher))
+    plain = DQNLearner(small_config(preset))  # the same weights, without labels
+    batch = fixed_batch(8, shape=learner.cfg.observation_shape)
+    labels = torch.tensor([4, -1, 0, 2, -1, 1, 3, 0])  # -1: no label, left out of the mean
+    with torch.no_grad():
+        margin = large_margin_loss(learner.online(batch.observations), labels.clamp(min=0), labels >= 0, 0.3)
+    assert float(margin) > 0
+    labelled = batch._replace(teacher_actions=labels)
+    assert learner.train_step(labelled) == pytest.approx(plain.train_step(batch) + 0.5 * float(margin), rel=1e-6)
+
+
+def test_labels_go_with_their_step_through_n_step_returns_and_resume(tmp_path: Path) -> None:
+    cfg = small_config("strong", teacher="planner", teacher_labels=True)
+    learner = DQNLearner(cfg)
+    for step in range(6):
+        learner.observe(image(step), step % 5, 1.0, image(step + 1), False, False,
+                        teacher_action=None if step == 2 else (step + 1) % 5)
+    stored = learner.replay.total_added  # n_step 3: the first steps are in replay, the last still pending
+    assert stored == 6 - (cfg.n_step - 1)
+    assert learner.replay.teacher_actions[:stored].tolist() == [1, 2, -1, 4][:stored]
+    save_checkpoint(tmp_path / "checkpoint.pt", learner.state_dict())
+    resumed = DQNLearner(cfg)
+    resumed.load_state_dict(load_checkpoint(tmp_path / "checkpoint.pt"))
+    assert [step.teacher_action for step in resumed.pending] == [0, 1]
+    with pytest.raises(ValueError, match="teacher_action 7"):
+        learner.observe(image(1), 0, 0.0, image(2), False, False, teacher_action=7)
+
+
+def test_without_teacher_labels_a_label_is_not_kept() -> None:
+    learner = DQNLearner(small_config("strong"))
+    learner.observe(image(1), 0, 0.0, image(2), True, False, teacher_action=3)
+    assert learner.replay.teacher_actions.size == 0 and learner.replay.sample(2).teacher_actions is None

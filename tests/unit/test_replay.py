@@ -236,7 +236,7 @@ def test_aux_targets_are_stored_sampled_and_journaled_with_their_transitions(tmp
     ReplayJournal(tmp_path / "replay").restore(restored, state)
     np.testing.assert_array_equal(restored.aux_targets, buffer.aux_targets)
     assert_same_storage(buffer, restored)
-    with pytest.raises(ValueError, match="aux_size=4 sequences=False, buffer has .* aux_size=0"):
+    with pytest.raises(ValueError, match="aux_size=4 sequences=False labels=False, buffer has .* aux_size=0"):
         ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0).load_state_dict(buffer.state_dict())
 
 
@@ -270,7 +270,7 @@ def test_sequences_follow_each_episode_back_to_its_start_or_to_the_oldest_live_s
     restored = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0, sequences=True)
     ReplayJournal(tmp_path / "replay").restore(restored, state)
     np.testing.assert_array_equal(restored.previous, buffer.previous)
-    with pytest.raises(ValueError, match="sequences=True, buffer has .* sequences=False"):
+    with pytest.raises(ValueError, match="sequences=True labels=False, buffer has .* sequences=False"):
         ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0).load_state_dict(buffer.state_dict())
     with pytest.raises(RuntimeError, match="no sequences"):
         ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0).sample_sequences(2, 3)
@@ -324,3 +324,30 @@ def test_demonstrations_survive_journal_restore_and_checkpoint(tmp_path: Path) -
     fill(buffer, buffer.total_added, 7)
     fill(restored, restored.total_added, 7)
     assert_same_storage(buffer, restored)
+
+
+# --- teacher labels ---------------------------------------------------------------------------
+def test_labels_are_stored_sampled_and_journaled_with_their_transitions(tmp_path: Path) -> None:
+    buffer = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=4, labels=True)
+    # Every fourth transition has no label (-1).
+    add_journaled_episodes(buffer, ReplayJournal(tmp_path / "replay"),
+                           lambda index, _step: {"teacher_action": -1 if index % 4 == 0 else index % 5})
+    batch = buffer.sample(64)
+    assert batch.teacher_actions is not None and batch.teacher_actions.dtype == torch.int64
+    expected = [-1 if int(reward) % 4 == 0 else int(reward) % 5 for reward in batch.rewards.tolist()]
+    assert batch.teacher_actions.tolist() == expected
+    state = buffer.state_dict(include_storage=False)
+    assert state["labels"] is True
+    restored = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0, labels=True)
+    ReplayJournal(tmp_path / "replay").restore(restored, state)
+    np.testing.assert_array_equal(restored.teacher_actions, buffer.teacher_actions)
+    assert_same_storage(buffer, restored)
+    with pytest.raises(ValueError, match="labels=True, buffer has .* labels=False"):
+        ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0).load_state_dict(buffer.state_dict())
+
+
+def test_a_buffer_without_labels_keeps_none() -> None:
+    buffer = ReplayBuffer(CAPACITY, OBS_SHAPE, seed=0)
+    fill(buffer, 0, 5)
+    assert buffer.sample(4).teacher_actions is None
+    assert "labels" not in buffer.state_dict() and "teacher_actions" not in buffer.state_dict()["storage"]

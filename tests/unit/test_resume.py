@@ -1,6 +1,7 @@
 """A training run SIGKILLed mid-episode and restarted ends bit-identical to an uninterrupted one.
 
-Both update modes: synchronous, and async_update (gradient steps in a worker thread).
+Both update modes: synchronous, and async_update (gradient steps in a worker thread); and the planner
+teacher labelling and taking steps (teacher_labels, teacher_mix).
 """
 
 from __future__ import annotations
@@ -96,7 +97,7 @@ def restored_learner(output_dir: Path, update: str) -> tuple[DQNLearner, dict]:
     return learner, payload
 
 
-@pytest.fixture(scope="module", params=["sync", "async"])
+@pytest.fixture(scope="module", params=["sync", "async", "teacher"])
 def runs(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     update = request.param
     uninterrupted = tmp_path_factory.mktemp("a")
@@ -145,8 +146,11 @@ def test_replay_journal_restores_identically(runs: dict) -> None:
     replay_a, replay_b = learner_a.replay, learner_b.replay
     assert replay_a.full and len(replay_a) == replay_a.capacity  # the ring wrapped: segments were retired
     assert (replay_a.pos, replay_a.total_added) == (replay_b.pos, replay_b.total_added)
-    for name in ("observations", "next_observations", "actions", "rewards", "discounts"):
+    for name in replay_a.storage_fields:
         np.testing.assert_array_equal(getattr(replay_a, name), getattr(replay_b, name), err_msg=name)
+    if runs["update"] == "teacher":  # the planner labelled the steps, and took some of them
+        labels = replay_a.teacher_actions
+        assert (labels >= 0).mean() > 0.9 and (labels == replay_a.actions).mean() > 0.4
     assert replay_a.rng.bit_generator.state == replay_b.rng.bit_generator.state
     assert replay_a.total_added == sum(r["steps"] for r in payload_a["records"])
     segments = sorted(p.name for p in (runs["b"] / "replay").iterdir())

@@ -722,3 +722,47 @@ def test_demonstrations_with_several_robots_end_their_round_and_stay_determinist
     assert comparable(again.records) == comparable(records)
     assert all(torch.equal(a, b) for a, b in zip(again.learner.online.state_dict().values(),
                                                  first.learner.online.state_dict().values()))
+
+
+# --- the planner teacher: demonstrations, labels on every step, steps it takes (DAgger) ----------------
+def planner_dqn(**overrides: Any) -> Any:
+    return tiny_dqn("strong", teacher="planner", layout="anywhere", **overrides)
+
+
+def train_with_planner(output_dir: Path, dqn: Any, robots: int = 1) -> tuple[Runner, StepLog]:
+    envs, hooks = [DirectEnv() for _ in range(robots)], StepLog()
+    try:
+        runner = Runner(envs if robots > 1 else envs[0], RunConfig(episodes=4, episodes_per_part=PER_PART,
+                                                                    max_steps=60, output_dir=output_dir),
+                        dqn, hooks=hooks, log=lambda _line: None)
+        runner.execute()
+    finally:
+        for env in envs:
+            env.close()
+    return runner, hooks
+
+
+def test_the_planners_demonstrations_reach_the_victim(tmp_path: Path) -> None:
+    runner, hooks = train_with_planner(tmp_path, planner_dqn(demo_episodes=2))
+    assert [record.success for record in runner.records[:2]] == [True, True]
+    assert all(step.q_values == [] and step.epsilon == 0.0 for step in hooks.steps if step.episode < 2)
+    assert runner.learner.replay.demonstrations == sum(record.steps for record in runner.records[:2])
+
+
+def test_the_planner_labels_every_training_step_and_takes_its_share(tmp_path: Path) -> None:
+    dqn = planner_dqn(teacher_labels=True, teacher_mix=1.0, teacher_mix_episodes=8)
+    runner, hooks = train_with_planner(tmp_path / "one", dqn)
+    replay = runner.learner.replay
+    stored = replay.total_added
+    assert stored == sum(record.steps for record in runner.records)
+    assert (replay.teacher_actions[:stored] >= 0).all()
+    # The planner's steps carry no Q-values; the student's do, and beta = 1 - episode / 8 gives it more later.
+    taken = [[not step.q_values for step in hooks.steps if step.episode == e] for e in range(4)]
+    assert np.mean(taken[0]) > np.mean(taken[3]) > 0.3
+    again, _ = train_with_planner(tmp_path / "two", dqn)
+    assert comparable(again.records) == comparable(runner.records)
+    np.testing.assert_array_equal(again.learner.replay.teacher_actions, replay.teacher_actions)
+    # Two robots: each robot's planner plans in its own arena.
+    pair, _ = train_with_planner(tmp_path / "pair", dqn, robots=2)
+    assert {record.robot for record in pair.records} == {0, 1}
+    assert (pair.learner.replay.teacher_actions[:pair.learner.replay.total_added] >= 0).all()
