@@ -1,0 +1,89 @@
+"""What a training run does, pinned: a change of structure must not change a single episode or weight.
+
+Three 6-episode `strong` runs on DirectEnv (short episodes, learning from the 20th step): one robot,
+two robots stepping together, and one robot stopped after 3 episodes and resumed from its files.
+Each one's episodes.csv (but for the wall-clock columns) and a hash of its final online weights
+must equal the committed snapshot. A deliberate change of behaviour rewrites it:
+``PYTHONPATH=tests:sar_msgs_py:sar_sim:sar_agent .venv/bin/python tests/unit/test_behaviour_pin.py``.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from sar_agent.envs import DirectEnv
+from sar_agent.trainer import RunConfig, Runner
+
+from configs import config_named
+
+SNAPSHOT = Path(__file__).resolve().parent / "snapshots" / "behaviour.json"
+CLOCK_COLUMNS = {"steps_per_second", "wall_time"}
+EPISODES, STOP_AFTER = 6, 3
+
+
+def dqn() -> Any:
+    return config_named("strong", learning_starts=20, buffer_size=300, batch_size=8, target_update_interval=50,
+                        episodes_per_part=4, epsilon_decay_episodes=2)
+
+
+def train(output_dir: Path, robots: int, stop_after: int | None = None) -> Runner:
+    envs = [DirectEnv() for _ in range(robots)]
+    try:
+        runner = Runner(envs if robots > 1 else envs[0],
+                        RunConfig(episodes=EPISODES, episodes_per_part=4, max_steps=40, output_dir=output_dir),
+                        dqn(), log=lambda _line: None)
+        if stop_after is not None:
+            runner.should_stop = lambda: runner.next_episode >= stop_after
+        runner.execute()
+        return runner
+    finally:
+        for env in envs:
+            env.close()
+
+
+def fingerprint(output_dir: Path, runner: Runner) -> dict[str, Any]:
+    with (output_dir / "episodes.csv").open() as handle:
+        rows = [{k: v for k, v in row.items() if k not in CLOCK_COLUMNS} for row in csv.DictReader(handle)]
+    weights = hashlib.sha256()
+    for name, tensor in sorted(runner.learner.online.state_dict().items()):
+        weights.update(name.encode())
+        weights.update(tensor.detach().contiguous().numpy().tobytes())
+    return {"episodes": rows, "online_sha256": weights.hexdigest()}
+
+
+def run_named(name: str, output_dir: Path) -> dict[str, Any]:
+    if name == "one_robot":
+        return fingerprint(output_dir, train(output_dir, 1))
+    if name == "two_robots":
+        return fingerprint(output_dir, train(output_dir, 2))
+    train(output_dir, 1, stop_after=STOP_AFTER)
+    return fingerprint(output_dir, train(output_dir, 1))
+
+
+NAMES = ("one_robot", "two_robots", "stopped_and_resumed")
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_run_is_what_it_was(name: str, tmp_path: Path) -> None:
+    expected = json.loads(SNAPSHOT.read_text())[name]
+    got = run_named(name, tmp_path)
+    assert got["episodes"] == expected["episodes"]
+    assert got["online_sha256"] == expected["online_sha256"]
+
+
+def test_resuming_changes_nothing() -> None:
+    snapshot = json.loads(SNAPSHOT.read_text())
+    assert snapshot["stopped_and_resumed"] == snapshot["one_robot"]
+
+
+if __name__ == "__main__":  # rewrite the snapshot after a deliberate change of behaviour
+    with tempfile.TemporaryDirectory() as scratch:
+        SNAPSHOT.write_text(json.dumps({name: run_named(name, Path(scratch) / name) for name in NAMES}, indent=1)
+                            + "\n")
