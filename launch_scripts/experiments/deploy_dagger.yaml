@@ -1,10 +1,10 @@
 # Experiment deploy_dagger. Reproduce: launch_scripts/paper_protocol.sh deploy_dagger runs/deploy_dagger
-tested: 'strong_nature on the anywhere layout taught by the planner over the true map (DAgger): every training step labelled with the planner action (large-margin loss), the planner taking a step with chance 0.5 falling to 0 at episode 300, epsilon 0.3 -> 0.05 per part'
+tested: 'strong_nature with four stacked frames on the anywhere layout, taught by the planner over the true map (DAgger): every training step labelled with the planner action (large-margin loss, weight 3), the planner taking a step with chance 0.5 falling to 0 at episode 300, epsilon 0.3 -> 0.05 per part'
 outcome: 'not measured yet'
 measured: '2026-12-19, in progress'
 learner:
   image_shape: [39, 52, 3]
-  frame_stack: 2
+  frame_stack: 4
   num_actions: 5
   gamma: 0.9
   learning_rate: 0.00025
@@ -40,7 +40,7 @@ learner:
   burn_in: 4
   demo_episodes: 0
   demo_margin: 0.8
-  demo_weight: 1.0
+  demo_weight: 3.0
   demo_pretrain_steps: 0
   teacher: planner
   teacher_labels: true
