@@ -85,12 +85,12 @@ def measure_in_process(robots: int, episodes: int, max_steps: int, out: Path) ->
     """Random collection on N ProcessEnvs: env steps per second after the first round."""
     from sar_agent.presets import make_config
     from sar_agent.process_env import ProcessEnv
-    from sar_agent.trainer import NoHooks, RunConfig, Runner
+    from sar_agent.trainer import RunConfig, RunHooks, Runner
 
     marks: list[tuple[float, int]] = []
 
-    class Clock(NoHooks):
-        def on_episode_end(self, record: object) -> None:
+    class Clock(RunHooks):
+        def on_episode_saved(self, record: object) -> None:
             marks.append((time.monotonic(), runner.next_episode))
 
     envs = [ProcessEnv() for _ in range(robots)]

@@ -14,7 +14,7 @@ from pathlib import Path
 from sar_agent.dqn import DQNConfig
 from sar_agent.envs import DirectEnv
 from sar_agent.presets import make_config
-from sar_agent.trainer import EpisodeRecord, NoHooks, RunConfig, Runner, StepRecord
+from sar_agent.trainer import EpisodeRecord, RunConfig, RunHooks, Runner, StepRecord
 
 EPISODES_PER_PART = 4
 MAX_STEPS = 25
@@ -35,11 +35,11 @@ def run_config(output_dir: Path, episodes: int) -> RunConfig:
                      output_dir=output_dir)
 
 
-class Progress(NoHooks):
+class Progress(RunHooks):
     def on_step(self, record: StepRecord) -> None:
         print(f"step {record.episode} {record.step}", flush=True)
 
-    def on_episode_end(self, record: EpisodeRecord) -> None:
+    def on_episode_saved(self, record: EpisodeRecord) -> None:
         print(f"episode {record.episode} done", flush=True)
 
 

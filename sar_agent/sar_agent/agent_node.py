@@ -42,6 +42,7 @@ from sar_agent.trainer import (
     EpisodeRecord,
     RunConfig,
     RunFolderBusy,
+    RunHooks,
     Runner,
     StepRecord,
 )
@@ -204,7 +205,7 @@ def _status(name: str, keys: tuple[str, ...], values: dict[str, Any], stamp_ns: 
     return msg
 
 
-class AgentNode(Node):
+class AgentNode(Node, RunHooks):
     def __init__(self) -> None:
         super().__init__(names.AGENT_NODE_NAME)
         self.runs, self.env_config, self.overrides = self._declare_parameters()
@@ -351,7 +352,7 @@ class AgentNode(Node):
         """A robot's namespace in agent/* records ('' for the single robot in the node's namespace)."""
         return self.robot_namespaces[robot] if self.robot_namespaces else ""
 
-    def on_episode_finished(self, record: EpisodeRecord) -> None:
+    def on_episode_done(self, record: EpisodeRecord) -> None:
         """The episode's record goes into its bag file, which closes: before its robot starts the
         next episode (several robots), and before the checkpoint."""
         values = {"mode": record.mode, "part": record.part, "episode": record.episode, "steps": record.steps,
@@ -367,7 +368,7 @@ class AgentNode(Node):
         self.recorders[record.robot].end_episode()
         self._check_recording()
 
-    def on_episode_end(self, record: EpisodeRecord) -> None:
+    def on_episode_saved(self, record: EpisodeRecord) -> None:
         """agent/episode, once the checkpoint holds the episode."""
         msg = self._episode_messages.pop((record.mode, record.episode), None)
         if msg is not None:

@@ -14,11 +14,12 @@ import pytest
 import torch
 from worlds import LosingEnv
 
-import sar_agent.trainer as trainer
+import sar_agent.run.files as run_files
+import sar_agent.run.outage as outage
 from sar_agent.atomic import WriteError, explain
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.envs import DirectEnv
-from sar_agent.trainer import CHECKPOINT_NAME, EpisodeRecord, NoHooks, RunConfig, Runner
+from sar_agent.trainer import CHECKPOINT_NAME, EpisodeRecord, RunConfig, RunHooks, Runner
 
 from configs import config_named
 
@@ -38,7 +39,7 @@ def comparable(records: list[EpisodeRecord]) -> list[tuple]:
                   (getattr(r, name) for name in COMPARED)) for r in records]
 
 
-class Broken(NoHooks):
+class Broken(RunHooks):
     def __init__(self) -> None:
         self.broken: list[tuple[str, int]] = []
         self.ended: list[int] = []
@@ -46,19 +47,19 @@ class Broken(NoHooks):
     def on_episode_broken(self, mode: str, episode: int, robot: int = 0) -> None:
         self.broken.append((mode, episode))
 
-    def on_episode_end(self, record: EpisodeRecord) -> None:
+    def on_episode_saved(self, record: EpisodeRecord) -> None:
         self.ended.append(record.episode)
 
 
 @pytest.fixture(autouse=True)
 def no_pauses(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(trainer, "RECONNECT_FIRST_PAUSE_SEC", 0.0)
+    monkeypatch.setattr(outage, "RECONNECT_FIRST_PAUSE_SEC", 0.0)
 
 
-def train(out: Path, preset: str, env: DirectEnv, episodes: int = 5, hooks: NoHooks | None = None,
+def train(out: Path, preset: str, env: DirectEnv, episodes: int = 5, hooks: RunHooks | None = None,
           **run: Any) -> Runner:
     runner = Runner(env, RunConfig(episodes=episodes, episodes_per_part=PER_PART, max_steps=MAX_STEPS,
-                                   output_dir=out, **run), tiny(preset), hooks=hooks or NoHooks(),
+                                   output_dir=out, **run), tiny(preset), hooks=hooks or RunHooks(),
                     log=lambda _line: None)
     try:
         runner.execute()
@@ -132,7 +133,7 @@ def test_a_full_disk_stops_the_run_with_the_last_checkpoint_standing_and_it_resu
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     clean = train(tmp_path / "clean", "strong", LosingEnv())
     out, saves = tmp_path / "faulty", []
-    real_save = trainer.save_checkpoint
+    real_save = run_files.save_checkpoint
 
     def save_until_the_disk_is_full(path: Path, payload: dict[str, Any]) -> None:
         saves.append(payload["next_episode"])
@@ -140,12 +141,12 @@ def test_a_full_disk_stops_the_run_with_the_last_checkpoint_standing_and_it_resu
             raise explain(OSError(errno.ENOSPC, "No space left on device"), path)
         real_save(path, payload)
 
-    monkeypatch.setattr(trainer, "save_checkpoint", save_until_the_disk_is_full)
+    monkeypatch.setattr(run_files, "save_checkpoint", save_until_the_disk_is_full)
     with pytest.raises(WriteError, match=r"cannot write .*checkpoint.pt: no space left on the device of .* "
                                          r"\(.* MiB free\): free some space .* a training run resumes"):
         train(out, "strong", LosingEnv())
     assert load_checkpoint(out / CHECKPOINT_NAME)["next_episode"] == 2  # the previous checkpoint, intact
-    monkeypatch.setattr(trainer, "save_checkpoint", real_save)  # space is back
+    monkeypatch.setattr(run_files, "save_checkpoint", real_save)  # space is back
     resumed = train(out, "strong", LosingEnv())
     assert comparable(resumed.records) == comparable(clean.records)
     clean_weights, _ = learner_state(clean)

@@ -17,11 +17,12 @@ import pytest
 import torch
 from worlds import LosingEnv
 
-import sar_agent.trainer as trainer
+import sar_agent.run.outage as outage
 from sar_agent.checkpoint import load_checkpoint
+from sar_agent.dqn import DQNLearner
 from sar_agent.envs import DirectEnv
 from sar_agent.process_env import ProcessEnv
-from sar_agent.trainer import CHECKPOINT_NAME, EpisodeRecord, NoHooks, RunConfig, Runner, StepRecord
+from sar_agent.trainer import CHECKPOINT_NAME, EpisodeRecord, RunConfig, RunHooks, Runner, StepRecord
 
 from configs import config_named
 
@@ -41,7 +42,7 @@ def comparable(records: list[EpisodeRecord], with_robot: bool = True) -> list[tu
                   (getattr(r, name) for name in names)) for r in records]
 
 
-class Steps(NoHooks):
+class Steps(RunHooks):
     def __init__(self) -> None:
         self.steps: list[StepRecord] = []
         self.broken: list[tuple[str, int, int]] = []
@@ -55,13 +56,13 @@ class Steps(NoHooks):
 
 @pytest.fixture(autouse=True)
 def no_pauses(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(trainer, "RECONNECT_FIRST_PAUSE_SEC", 0.0)
+    monkeypatch.setattr(outage, "RECONNECT_FIRST_PAUSE_SEC", 0.0)
 
 
-def train(out: Path, envs: list[DirectEnv], episodes: int = EPISODES, hooks: NoHooks | None = None,
+def train(out: Path, envs: list[DirectEnv], episodes: int = EPISODES, hooks: RunHooks | None = None,
           should_stop: Any = lambda: False) -> Runner:
     runner = Runner(envs, RunConfig(episodes=episodes, episodes_per_part=PER_PART, max_steps=MAX_STEPS,
-                                    output_dir=out, round_episodes=len(envs)), tiny(), hooks=hooks or NoHooks(),
+                                    output_dir=out, round_episodes=len(envs)), tiny(), hooks=hooks or RunHooks(),
                     log=lambda _line: None,
                     should_stop=should_stop)
     try:
@@ -101,13 +102,13 @@ def test_two_robots_run_the_same_episodes_twice_and_learn_from_every_step(tmp_pa
 def test_robots_stepping_together_choose_their_actions_in_one_forward_pass(tmp_path: Path,
                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
     batch_sizes: list[int] = []
-    act_batch = trainer.DQNLearner.act_batch
+    act_batch = DQNLearner.act_batch
 
     def counting(self: Any, observations: Any, *args: Any) -> Any:
         batch_sizes.append(len(observations))
         return act_batch(self, observations, *args)
 
-    monkeypatch.setattr(trainer.DQNLearner, "act_batch", counting)
+    monkeypatch.setattr(DQNLearner, "act_batch", counting)
     runner = train(tmp_path, [DirectEnv(), DirectEnv()])
     # Every step's action came from a batch (an episode's first action and one after each step but
     # its last), and both robots shared one while both ran: only a round's tail acts alone.
@@ -138,8 +139,8 @@ def test_two_robots_resume_exactly_after_a_stop(tmp_path: Path) -> None:
     clean = train(tmp_path / "clean", [DirectEnv(), DirectEnv()])
     done: list[int] = []
 
-    class Count(NoHooks):
-        def on_episode_end(self, record: EpisodeRecord) -> None:
+    class Count(RunHooks):
+        def on_episode_saved(self, record: EpisodeRecord) -> None:
             done.append(record.episode)
 
     first = train(tmp_path / "run", [DirectEnv(), DirectEnv()], hooks=Count(), should_stop=lambda: len(done) >= 3)
@@ -183,7 +184,7 @@ def test_a_killed_world_process_is_a_lost_robot_and_a_new_one_takes_its_place(tm
     envs, lines = [ProcessEnv(), ProcessEnv()], []
     killed: list[int] = []
 
-    class KillOnce(NoHooks):
+    class KillOnce(RunHooks):
         def on_step(self, record: StepRecord) -> None:
             if record.episode == 2 and record.step == 3 and not killed:
                 killed.append(envs[1].pid)

@@ -25,8 +25,8 @@ from sar_agent.trainer import (
     EVAL_SEED_OFFSET,
     TEST_ARENA_SEED,
     EpisodeRecord,
-    NoHooks,
     RunConfig,
+    RunHooks,
     Runner,
     StepRecord,
 )
@@ -51,7 +51,7 @@ def train_run(output_dir: Path, episodes: int = EPISODES) -> RunConfig:
     return RunConfig(episodes=episodes, episodes_per_part=PER_PART, max_steps=MAX_STEPS, output_dir=output_dir)
 
 
-class StepLog(NoHooks):
+class StepLog(RunHooks):
     def __init__(self) -> None:
         self.steps: list[StepRecord] = []
         self.starts: list[tuple[str, int]] = []
@@ -325,6 +325,28 @@ def test_random_mode_needs_no_checkpoint(tmp_path: Path) -> None:
     assert not (tmp_path / CHECKPOINT_NAME).exists()
     assert (tmp_path / "random_2.csv").is_file()
     assert json.loads((tmp_path / "random_2_summary.json").read_text())["preset"] == "random"
+
+
+def test_an_episode_is_done_inside_its_round_and_saved_once_the_runs_files_hold_it(tmp_path: Path) -> None:
+    log, calls = tmp_path / "random_2.csv", []
+
+    def logged() -> int:
+        return len(log.read_text().splitlines()) - 1 if log.exists() else 0
+
+    class Order(RunHooks):
+        def on_episode_done(self, record: EpisodeRecord) -> None:
+            calls.append(("done", record.episode, logged()))
+
+        def on_episode_saved(self, record: EpisodeRecord) -> None:
+            calls.append(("saved", record.episode, logged()))
+
+    env = DirectEnv()
+    try:
+        Runner(env, RunConfig(mode="random", eval_episodes=2, max_steps=5, output_dir=tmp_path), tiny_dqn(),
+               hooks=Order(), log=lambda _line: None).execute()
+    finally:
+        env.close()
+    assert calls == [("done", 0, 0), ("saved", 0, 1), ("done", 1, 1), ("saved", 1, 2)]
 
 
 # --- a stand-in env -----------------------------------------------------------------------------

@@ -21,8 +21,8 @@ from sar_agent.trainer import (
     VALIDATE,
     VALIDATION_SEED_OFFSET,
     ModelSelection,
-    NoHooks,
     RunConfig,
+    RunHooks,
     Runner,
 )
 
@@ -41,7 +41,7 @@ def train_run(output_dir: Path) -> RunConfig:
     return RunConfig(episodes=EPISODES, episodes_per_part=PER_PART, max_steps=MAX_STEPS, output_dir=output_dir)
 
 
-class Starts(NoHooks):
+class Starts(RunHooks):
     def __init__(self) -> None:
         self.starts: list[tuple[str, int]] = []
 
@@ -49,11 +49,11 @@ class Starts(NoHooks):
         self.starts.append((mode, episode))
 
 
-def train(output_dir: Path, validation_episodes: int, hooks: NoHooks | None = None,
+def train(output_dir: Path, validation_episodes: int, hooks: RunHooks | None = None,
           should_stop: Any = lambda: False) -> Runner:
     env = DirectEnv()
     try:
-        runner = Runner(env, train_run(output_dir), tiny_dqn(validation_episodes), hooks=hooks or NoHooks(),
+        runner = Runner(env, train_run(output_dir), tiny_dqn(validation_episodes), hooks=hooks or RunHooks(),
                         log=lambda _line: None, should_stop=should_stop)
         runner.execute()
         return runner
