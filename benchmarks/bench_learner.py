@@ -18,7 +18,6 @@ import statistics
 import sys
 import time
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -26,14 +25,12 @@ import torch
 from sar_agent.dqn import DQNLearner
 from sar_agent.presets import config_named
 
-EXPERIMENTS = Path(__file__).resolve().parents[1] / "launch_scripts" / "experiments"
-
 EPISODE_STEPS, EPISODES = 100, 10
 
 
 def filled_learner(name: str) -> DQNLearner:
     # Synchronous updates: the timing is the update's own, not the overlap's.
-    learner = DQNLearner(replace(config_named(name, EXPERIMENTS), async_update=False))
+    learner = DQNLearner(replace(config_named(name), async_update=False))
     rng = np.random.default_rng(0)
     shape = learner.cfg.observation_shape
     for _ in range(EPISODES):

@@ -4,7 +4,7 @@
 # configuration validates), plus the random agent on 40; every step through the ROS graph.
 #   launch_scripts/paper_protocol.sh paper runs/paper      # or: strong, strong_nature, strong_dr runs/<preset>
 #   launch_scripts/paper_protocol.sh strong runs/strong_seed1 -p seed:=1   # extra -p: training only
-#   launch_scripts/paper_protocol.sh strong_nostall runs/strong_nostall    # launch_scripts/experiments/*.yaml
+#   launch_scripts/paper_protocol.sh strong_nostall runs/strong_nostall    # sar_agent/sar_agent/experiments/*.yaml
 # Evaluation always uses the default held-out arenas (eval_seed 1000000), whatever the training seed.
 # Environment, for seed sweeps and tests (defaults = the protocol):
 #   SAR_EVAL_SIZES="40 100"   the evaluations, in episodes each
@@ -15,8 +15,9 @@ here="$(cd "$(dirname "$0")" && pwd)"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 usage="usage: paper_protocol.sh PRESET|EXPERIMENT OUTPUT_DIR [-p NAME:=VALUE ...]"
 preset="${1:?$usage}"; out="${2:?$usage}"; shift 2
-if [ -f "$here/experiments/$preset.yaml" ]; then
-  learner="experiment:=$here/experiments/$preset.yaml"
+experiment="$(cd "$here/../sar_agent/sar_agent/experiments" && pwd)/$preset.yaml"  # the registry of this checkout
+if [ -f "$experiment" ]; then
+  learner="experiment:=$experiment"
 else
   learner="preset:=$preset"
 fi

@@ -30,7 +30,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 BIN = Path(sys.executable).parent
-EXPERIMENTS = Path(__file__).resolve().parent / "experiments"
 STOP_GRACE_S = 10.0
 INTERRUPTED = 130
 FINAL_AGENT_CODES = (0, 2, INTERRUPTED)  # agent_node.EXIT_CODES: done, needs its user, interrupted
@@ -158,9 +157,6 @@ def main(argv: list[str] | None = None) -> int:
     sim_parameters = parse_parameters(args.sim_param)
     agent_parameters = {"mode": args.mode, "output_dir": args.output_dir, "use_sim_time": "true",
                         **parse_parameters(args.param)}
-    experiment = agent_parameters.get("experiment", "")
-    if experiment and not experiment.endswith((".yaml", ".yml")):  # a registered name: the agent gets its file
-        agent_parameters["experiment"] = str(EXPERIMENTS / f"{experiment}.yaml")
     # The two nodes must agree on how the world is stepped. (Not on the image size: the agent
     # resizes any camera to its network's input.)
     for shared in ("control_period",):

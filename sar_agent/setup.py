@@ -6,11 +6,13 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=[PACKAGE, f"{PACKAGE}.bag"],
+    # The experiments registry (presets.EXPERIMENTS_DIR), found beside the module wherever it runs.
+    package_data={PACKAGE: ["experiments/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", ["config/agent.yaml"]),
-        (f"share/{PACKAGE}/launch", ["launch/train.launch.xml"]),
+        (f"share/{PACKAGE}/launch", ["launch/train.launch.py"]),
         # Trained policies (weights and config, loaded with weights_only=True) and their model cards.
         *((f"share/{PACKAGE}/policies/{name}", [f"policies/{name}/policy.pt", f"policies/{name}/MODEL_CARD.md"])
           for name in ("strong", "strong_nature")),

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from sar_agent import presets
 from sar_agent.dqn import ENCODERS, DQNConfig
 from sar_agent.presets import PRESETS
 
-EXPERIMENTS = Path(__file__).resolve().parents[1] / "launch_scripts" / "experiments"
+EXPERIMENTS = presets.EXPERIMENTS_DIR  # the package's, as pytest imports it (the repository's sar_agent)
 EXPERIMENT_NAMES = tuple(sorted(path.stem for path in EXPERIMENTS.glob("*.yaml")))
 ALL_NAMES = (*PRESETS, *EXPERIMENT_NAMES)
 

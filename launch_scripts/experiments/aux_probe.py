@@ -1,11 +1,10 @@
-#!/usr/bin/env python3
 """What a run's auxiliary head (aux_weight > 0) reads from the image: greedy in-process episodes
 (DirectEnv, no ROS) on held-out arenas, and at every step the head's prediction of where the victim
 is against the ground truth (sar_agent.task.victim_targets), beside what knowing nothing gives
 (always the mean target, always the majority in-view answer).
 
-    .venv/bin/python launch_scripts/experiments/aux_probe.py runs/strong_aux               # 10 arenas
-    .venv/bin/python launch_scripts/experiments/aux_probe.py runs/strong_aux --episodes 40
+    .venv/bin/python -m launch_scripts.experiments.aux_probe runs/strong_aux               # 10 arenas
+    .venv/bin/python -m launch_scripts.experiments.aux_probe runs/strong_aux --episodes 40
 
 Prints the mean bearing error (deg), the mean distance error (m) and the in-view accuracy over all
 steps, each with its know-nothing baseline.
@@ -20,12 +19,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from launch_scripts.experiments.replays import checkpoint_parser
 from sar_agent.envs import DirectEnv
 from sar_agent.presets import make_config
 from sar_agent.task import AUX_DISTANCE_SCALE, TaskConfig, victim_targets
 from sar_agent.trainer import CHECKPOINT_NAME, EVAL_STEP_LIMIT, FrameStack, learner_from_checkpoint
-
-from replays import checkpoint_parser
 
 
 def probe(run: Path, episodes: int, eval_seed: int) -> tuple[np.ndarray, np.ndarray]:

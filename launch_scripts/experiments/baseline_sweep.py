@@ -1,7 +1,7 @@
 """Evaluate the hand-written baseline (sar_agent.baseline.VictimSeeker) in-process, per condition.
 
-    PYTHONPATH=sar_msgs_py:sar_sim:sar_agent .venv/bin/python launch_scripts/experiments/baseline_sweep.py
-    ... baseline_sweep.py --conditions paper swapped latency --arenas 40
+    PYTHONPATH=sar_msgs_py:sar_sim:sar_agent .venv/bin/python -m launch_scripts.experiments.baseline_sweep
+    ... baseline_sweep --conditions paper swapped latency --arenas 40
 
 A condition is a layout (paper, swapped, anywhere: nominal look) or a shift on the paper layout.
 Prints success rate and average steps (a failure counts max_steps) per condition. Tune on the

@@ -1,12 +1,11 @@
-#!/usr/bin/env python3
 """How much of a greedy success rate do the weights decide? Replays a run's checkpoint greedily
 in-process (DirectEnv, no ROS) on the held-out arenas several times: replica 0 exactly, the others
 with each commanded wheel speed scaled by a factor from [1 - wheel_noise, 1] (1e-9 by default:
 nanometres over an episode, invisible to the camera). Where a replica's outcome differs, chaotic
 contacts decided it, not the policy.
 
-    .venv/bin/python launch_scripts/experiments/eval_noise.py runs/paper                  # 40 arenas, 8 replicas
-    .venv/bin/python launch_scripts/experiments/eval_noise.py runs/strong --replicas 4 --episodes 100
+    .venv/bin/python -m launch_scripts.experiments.eval_noise runs/paper                  # 40 arenas, 8 replicas
+    .venv/bin/python -m launch_scripts.experiments.eval_noise runs/strong --replicas 4 --episodes 100
 
 Prints each replica's success and average steps, per arena how many replicas reached the victim,
 the mean over replicas, and the standard error of one greedy rate that the perturbations alone
@@ -22,10 +21,9 @@ import csv
 import sys
 from pathlib import Path
 
+from launch_scripts.experiments.replays import OutcomeSpread, WheelNoiseEnv, replay_episode
 from sar_agent.presets import make_config
 from sar_agent.trainer import CHECKPOINT_NAME, EVAL, EVAL_SEED_OFFSET, RunConfig, learner_from_checkpoint
-
-from replays import OutcomeSpread, WheelNoiseEnv, replay_episode
 
 # Replica r, arena i is reset with seed r * SEED_STRIDE + i: every (replica, arena) has its own
 # perturbation, reproducible, and a rerun with more replicas or arenas keeps the ones before.

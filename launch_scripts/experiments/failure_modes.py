@@ -1,10 +1,9 @@
-#!/usr/bin/env python3
 """Replays a run's checkpoint greedily in-process (DirectEnv, no ROS) on the held-out arenas and
-says how each episode ended (sar_agent.failures: reached, pushing, turning, pinned, wandering)
+says how each episode ended (failures.py: reached, pushing, turning, pinned, wandering)
 and how many of its steps left the robot stuck (sar_agent.task.stalled).
 
-    .venv/bin/python launch_scripts/experiments/failure_modes.py runs/strong            # 40 arenas of seed 1000000
-    .venv/bin/python launch_scripts/experiments/failure_modes.py runs/strong --episodes 100
+    .venv/bin/python -m launch_scripts.experiments.failure_modes runs/strong            # 40 arenas of seed 1000000
+    .venv/bin/python -m launch_scripts.experiments.failure_modes runs/strong --episodes 100
 
 In-process replays of a policy can differ from its evaluation through ROS in a few arenas (the
 cmd_vel round trip is a few ulps off and contacts amplify it; README, Limitations).
@@ -14,12 +13,11 @@ from __future__ import annotations
 
 import sys
 
+from launch_scripts.experiments.failures import REACHED, count_modes
+from launch_scripts.experiments.replays import checkpoint_parser, replay_episode
 from sar_agent.envs import DirectEnv
 from sar_agent.presets import make_config
 from sar_agent.trainer import CHECKPOINT_NAME, learner_from_checkpoint
-
-from failures import REACHED, count_modes
-from replays import checkpoint_parser, replay_episode
 
 
 def main(argv: list[str]) -> int:

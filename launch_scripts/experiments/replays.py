@@ -13,13 +13,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from launch_scripts.experiments.failures import REACHED, classify_episode
 from sar_agent.dqn import DQNLearner
 from sar_agent.envs import DirectEnv
 from sar_agent.task import stalled
 from sar_agent.trainer import EVAL_SEED_OFFSET, EVAL_STEP_LIMIT, FrameStack
 from sar_msgs_py.epuck import WheelSpeeds
-
-from failures import REACHED, classify_episode
 
 
 def checkpoint_parser(doc: str | None, episodes: int,

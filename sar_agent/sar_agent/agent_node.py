@@ -109,7 +109,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         for code, meaning in EXIT_CODES.items())),
     ParameterSpec("preset", "paper", "learner preset: " + " | ".join(PRESETS)),
     ParameterSpec("experiment", "", "a registered experiment instead of the preset: a name in "
-                  "launch_scripts/experiments/ (relative to the working directory) or a path to its YAML"),
+                  "sar_agent/experiments/ (package data, from any working directory) or a path to its YAML"),
     ParameterSpec("episodes", _RUN.episodes, "training episodes", 0, 100_000),
     ParameterSpec("episodes_per_part", _RUN.episodes_per_part, "epsilon restarts every part (decays over its "
                   "first half)", 1, 100_000),

@@ -5,8 +5,11 @@ name) and ``seed`` (the run's). None is derived from another, so none changes wh
 ``tests/unit/test_presets.py`` compares every resolved preset with a committed snapshot.
 
 Experiments (configurations measured once, kept to reproduce their rows in docs/results.md) are
-YAML files, ``launch_scripts/experiments/<name>.yaml``: what they tested, their outcome, and their
-complete learner fields. ``-p experiment:=<name or path>`` trains one.
+YAML files shipped with this package, ``sar_agent/experiments/<name>.yaml``: what they tested, their
+outcome, their complete learner fields (frozen: what was measured, whatever a preset becomes), and
+how they differ from their parent, the preset or experiment nearest to them (``parent``, and
+``changes``: the fields that differ). ``-p experiment:=<name or path>`` trains one, from any
+working directory.
 """
 
 from __future__ import annotations
@@ -67,7 +70,8 @@ PRESETS: Mapping[str, Mapping[str, Any]] = MappingProxyType({
         "reward_scale": 0.1, "stall_penalty": 2.0, "async_update": True, "randomization": "train"}),
 })
 
-EXPERIMENTS_DIR = Path("launch_scripts") / "experiments"  # relative to the repository (the working directory)
+# Package data beside this module, so a name resolves wherever the node runs (installed or from the repository).
+EXPERIMENTS_DIR = Path(__file__).resolve().parent / "experiments"
 
 
 def make_config(preset: str, **overrides: Any) -> DQNConfig:
@@ -80,16 +84,24 @@ def make_config(preset: str, **overrides: Any) -> DQNConfig:
 
 @dataclass(frozen=True)
 class Experiment:
-    """One registered experiment: what it tested, its outcome, when, and its learner."""
+    """One registered experiment: what it tested, its outcome, when, its learner, and how that
+    learner differs from its parent's."""
 
     name: str
     tested: str
     outcome: str
     measured: str  # a date and the commit that reported it
-    learner: Mapping[str, Any]
+    learner: Mapping[str, Any]  # every field: what trains, even after the parent changes
+    parent: str  # a preset or another experiment
+    changes: Mapping[str, Any]  # the learner fields that differ from the parent's
 
     def config(self, **overrides: Any) -> DQNConfig:
         return config_from_fields({**self.learner, **overrides, "preset": self.name}, f"in experiment {self.name}")
+
+    def derived(self, root: Path = EXPERIMENTS_DIR) -> dict[str, Any]:
+        """The parent's fields with the changes applied: the learner, while the parent still holds
+        what it held when this experiment was measured (tests/unit/test_presets.py checks)."""
+        return {**learner_fields(self.parent, root), **self.changes}
 
 
 def experiment_path(source: str | Path, root: Path = EXPERIMENTS_DIR) -> Path:
@@ -104,11 +116,17 @@ def load_experiment(source: str | Path, root: Path = EXPERIMENTS_DIR) -> Experim
         known = sorted(p.stem for p in root.glob("*.yaml")) if root.is_dir() else []
         raise FileNotFoundError(f"no experiment {path} (known in {root}: {', '.join(known) or 'none'})")
     document = yaml.safe_load(path.read_text())
-    missing = {"tested", "outcome", "measured", "learner"} - set(document or {})
+    missing = {"tested", "outcome", "measured", "learner", "parent", "changes"} - set(document or {})
     if missing:
         raise ValueError(f"experiment {path} lacks {sorted(missing)}")
     return Experiment(path.stem, str(document["tested"]), str(document["outcome"]), str(document["measured"]),
-                      MappingProxyType(dict(document["learner"])))
+                      MappingProxyType(dict(document["learner"])), str(document["parent"]),
+                      MappingProxyType(dict(document["changes"])))
+
+
+def learner_fields(name: str, root: Path = EXPERIMENTS_DIR) -> Mapping[str, Any]:
+    """Every learner field of a product preset, else of the registered experiment (``root/<name>.yaml``)."""
+    return PRESETS[name] if name in PRESETS else load_experiment(name, root).learner
 
 
 def config_named(name: str, root: Path = EXPERIMENTS_DIR, **overrides: Any) -> DQNConfig:
@@ -120,8 +138,8 @@ def config_named(name: str, root: Path = EXPERIMENTS_DIR, **overrides: Any) -> D
 
 
 def learner_config(preset: str = "paper", experiment: str = "", **overrides: Any) -> DQNConfig:
-    """What a run trains: the experiment when one is named (a name in launch_scripts/experiments or
-    a path to its YAML), else the product preset; ``overrides`` set individual fields."""
+    """What a run trains: the experiment when one is named (a name in EXPERIMENTS_DIR or a path to
+    its YAML), else the product preset; ``overrides`` set individual fields."""
     if experiment:
         return load_experiment(experiment).config(**overrides)
     return make_config(preset, **overrides)

@@ -1,4 +1,4 @@
-"""The agent side through real ROS 2: RosEnv on sim_node, the launcher, malformed input, Ctrl-C, launch XML.
+"""The agent side through real ROS 2: RosEnv on sim_node, the launcher, malformed input, Ctrl-C, launch file.
 
 Every node process inherits the session's ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 (tests/conftest.py). Tests run one graph at a time: each starts its processes and stops them.
@@ -20,7 +20,6 @@ import sys
 import threading
 import time
 import warnings
-import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -54,13 +53,13 @@ from sar_msgs_py.conversions import array_to_image, seconds_to_time, yaw_to_quat
 
 from parameters import flatten
 from rosgraph import ros_graph
+from scripts import LAUNCH_FILE, load_launch_file
 
 pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 LAUNCHER = REPO / "launch_scripts" / "sar_launch.py"
-LAUNCH_XML = REPO / "sar_agent" / "launch" / "train.launch.xml"
 SOURCES = [REPO / "sar_msgs_py", REPO / "sar_sim", REPO / "sar_agent"]
 EPISODE_LINE = re.compile(r"\[(train|eval)\] part \d+ ep +(\d+)/(\d+)")
 # A line from a node's logger (rcutils' console format), not a bare print to the terminal.
@@ -531,7 +530,7 @@ def test_launcher_forwards_sigint_and_leaves_a_loadable_checkpoint(tmp_path: Pat
     assert len(learner.replay) == sum(int(r["steps"]) for r in rows)
 
 
-# --- (5) the XML launch file ---------------------------------------------------------------------
+# --- (5) the launch file ------------------------------------------------------------------------
 PARAMETER_PROBE = r"""
 import json, sys
 import rclpy
@@ -606,13 +605,11 @@ def sim_parameters(node: Node) -> dict:
     return {name: parameter_value_to_python(value) for name, value in zip(listed, values, strict=True)}
 
 
-def share_path(reference: str) -> Path:
-    """``$(find-pkg-share pkg)/rest`` -> the installed file (the ament index of the venv)."""
-    match = re.fullmatch(r"\$\(find-pkg-share (\w+)\)/(.+)", reference)
-    assert match, reference
+def share_path(package: str, relative: str) -> Path:
+    """``<share of package>/relative``: the installed file (the ament index of the venv)."""
     from ament_index_python.packages import get_package_share_directory
 
-    return Path(get_package_share_directory(match.group(1))) / match.group(2)
+    return Path(get_package_share_directory(package)) / relative
 
 
 def console_scripts(package: str) -> dict[str, str]:
@@ -620,54 +617,40 @@ def console_scripts(package: str) -> dict[str, str]:
     return {ep.name: ep.value for ep in entry_points if ep.group == "console_scripts"}
 
 
-def launch_value(value: str, args: dict[str, str]) -> str:
-    """A <param> value as ros2 launch makes it: $(var ...) substituted, then $(eval '...') evaluated."""
-    for var in re.findall(r"\$\(var (\w+)\)", value):
-        assert var in args, f"$(var {var}) is not a declared <arg>"
-        value = value.replace(f"$(var {var})", args[var])
-    evaluated = re.fullmatch(r"\$\(eval '(.*)'\)", value)
-    if evaluated:
-        value = str(eval(evaluated.group(1)))  # noqa: S307 - the project's own launch file
-    return value or "''"
+def ros_value(value: object) -> str:
+    """A parameter value as ``-p NAME:=VALUE`` takes it back ('' as '', a bool as true/false)."""
+    return yaml.safe_dump(value).splitlines()[0]
 
 
-def test_launch_xml_names_real_executables_and_declared_parameters(tmp_path: Path,
-                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_launch_file_names_real_executables_and_declared_parameters(tmp_path: Path,
+                                                                         monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)  # what sourcing a ROS install would set
-    root = ET.parse(LAUNCH_XML).getroot()
-    assert root.tag == "launch"
-    args = {a.get("name"): a.get("default") for a in root.findall("arg")}
-    nodes = {n.get("name"): n for n in root.findall("node")}
+    launch_file = load_launch_file()
+    arguments = {name: default for name, (default, _description) in launch_file.ARGUMENTS.items()}
+    nodes = {spec.name: spec for spec in (*launch_file.sim_nodes(1), launch_file.agent_node(arguments))}
     assert set(nodes) == {names.SIM_NODE_NAME, names.AGENT_NODE_NAME}
-    assert {e.get("name"): e.get("value") for e in root.findall("set_env")} == \
-        {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert dict(launch_file.ENVIRONMENT) == {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert share_path("sar_agent", "launch/train.launch.py").read_text() == LAUNCH_FILE.read_text(), \
+        "the installed launch file is stale (make install)"
 
     files: dict[str, Path] = {}
     overrides: dict[str, dict[str, str]] = {}
     for name, node in nodes.items():
-        package, executable = node.get("pkg"), node.get("exec")
-        scripts = console_scripts(package)
-        assert executable in scripts, (package, executable, scripts)
-        module, function = scripts[executable].split(":")
+        scripts = console_scripts(node.package)
+        assert node.executable in scripts, (node.package, node.executable, scripts)
+        module, function = scripts[node.executable].split(":")
         assert callable(getattr(importlib.import_module(module), function))
-        assert (BIN / executable).is_file()
-        overrides[name] = {}
-        for param in node.findall("param"):
-            if param.get("from") is not None:
-                files[name] = share_path(param.get("from"))
-                continue
-            overrides[name][param.get("name")] = launch_value(param.get("value"), args)
-        assert name in files, f"node {name} loads no parameter file"
+        assert (BIN / node.executable).is_file()
+        files[name] = share_path(node.package, f"config/{node.parameter_file}")
+        overrides[name] = {param: ros_value(value) for param, value in node.parameters.items()}
     assert set(overrides[names.SIM_NODE_NAME]) == set()
-    # --robots: one simulator per namespace in a group, each with the file and without /clock.
-    groups = root.findall("group")
-    assert [g.find("push_ros_namespace").get("namespace") for g in groups] == [f"robot{k}" for k in range(4)]
-    for group in groups:
-        sim = group.find("node")
-        assert (sim.get("pkg"), sim.get("exec"), sim.get("name")) == ("sar_sim", "sim_node", names.SIM_NODE_NAME)
-        assert [(p.get("name"), p.get("value")) for p in sim.findall("param")][1:] == [("publish_clock", "false")]
-    assert launch_value(next(p.get("value") for p in nodes[names.AGENT_NODE_NAME].findall("param")
-                             if p.get("name") == "robots"), {**args, "robots": "3"}) == "/robot0,/robot1,/robot2"
+    # Several robots: one simulator per namespace, each with the file and without /clock.
+    sims = launch_file.sim_nodes(4)
+    assert [sim.namespace for sim in sims] == [f"robot{k}" for k in range(4)]
+    for sim in sims:
+        assert (sim.package, sim.executable, sim.name) == ("sar_sim", "sim_node", names.SIM_NODE_NAME)
+        assert (sim.parameter_file, dict(sim.parameters)) == ("sim.yaml", {"publish_clock": False})
+    assert launch_file.agent_node({**arguments, "robots": "3"}).parameters["robots"] == "/robot0,/robot1,/robot2"
 
     yamls = {}
     for name, path in files.items():
@@ -692,14 +675,14 @@ def test_launch_xml_names_real_executables_and_declared_parameters(tmp_path: Pat
     declared = {names.AGENT_NODE_NAME: agent_declared, names.SIM_NODE_NAME: sim_declared}
     for name in nodes:
         for param in overrides[name]:
-            assert param in declared[name], f"<param name='{param}'> is not declared by {name}"
+            assert param in declared[name], f"the launch file passes {param}, which {name} does not declare"
         # The agent's file leaves out what robot_profile sets, so the profile's defaults apply.
         own = set(declared[name]) - framework - (set(PROFILE_KEYS) if name == names.AGENT_NODE_NAME else set())
         assert set(yamls[name]) - {"use_sim_time"} == own, (
             f"{files[name].name}: missing {sorted(own - set(yamls[name]))}, "
             f"undeclared {sorted(set(yamls[name]) - own - {'use_sim_time'})}")
         # The files load with the declared types, and the node ends up with their values.
-        expected = {**yamls[name], **{k: yaml.safe_load(v) for k, v in overrides[name].items()}}
+        expected = {**yamls[name], **nodes[name].parameters}
         for param, value in expected.items():
             assert declared[name][param] == value, (name, param, declared[name][param], value)
 

@@ -62,7 +62,7 @@ def test_the_ament_index_lists_the_packages_with_their_launch_and_config_files(w
         assert prefix == workspace / "install" / package, (package, prefix)  # this build, not the venv's
         assert (share / "package.xml").is_file()
     share = {p: Path(found[p][1]) for p in PACKAGES}
-    assert (share["sar_agent"] / "launch" / "train.launch.xml").is_file()
+    assert (share["sar_agent"] / "launch" / "train.launch.py").is_file()
     assert (share["sar_agent"] / "config" / "agent.yaml").is_file()
     for policy in ("strong", "strong_nature"):
         assert (share["sar_agent"] / "policies" / policy / "policy.pt").is_file(), policy

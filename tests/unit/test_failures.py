@@ -1,12 +1,10 @@
-"""Failure modes of an evaluation episode (sar_agent.failures)."""
+"""Failure modes of an evaluation episode (launch_scripts.experiments.failures)."""
 
 from __future__ import annotations
 
 import pytest
 
-from sar_agent.task import ACTIONS
-
-from failures import (
+from launch_scripts.experiments.failures import (
     PINNED,
     PUSHING,
     REACHED,
@@ -17,6 +15,7 @@ from failures import (
     classify_episode,
     count_modes,
 )
+from sar_agent.task import ACTIONS
 
 FORWARD, TURN_LEFT, TURN_RIGHT = 0, 3, 4
 

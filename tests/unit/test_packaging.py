@@ -69,6 +69,27 @@ def test_sim_share_files_are_installed() -> None:
     ET.parse(share / "urdf" / "epuck.urdf")  # well-formed
 
 
+def test_agent_share_files_are_installed() -> None:
+    share = PREFIX / "share" / "sar_agent"
+    for relative in ("launch/train.launch.py", "config/agent.yaml"):
+        installed, source = share / relative, REPO / "sar_agent" / relative
+        assert installed.is_file(), installed
+        assert installed.read_bytes() == source.read_bytes(), f"{installed} is stale: run make install"
+
+
+def test_experiments_are_package_data_found_from_any_working_directory() -> None:
+    """``-p experiment:=NAME`` from / (as ros2 run starts a node): the registry comes with the module."""
+    code = ("import json; from sar_agent.presets import EXPERIMENTS_DIR, config_named; "
+            "print(json.dumps([str(EXPERIMENTS_DIR), sorted(p.name for p in EXPERIMENTS_DIR.glob('*.yaml')), "
+            "config_named('strong_nostall').stall_penalty]))")
+    where, installed, stall_penalty = json.loads(_installed_python(code).strip().splitlines()[-1])
+    assert PREFIX in Path(where).parents, where
+    source = REPO / "sar_agent" / "sar_agent" / "experiments"
+    assert installed == sorted(p.name for p in source.glob("*.yaml")), "stale experiments: run make install"
+    assert all((Path(where) / name).read_bytes() == (source / name).read_bytes() for name in installed)
+    assert stall_penalty == 0.0
+
+
 def test_urdf_is_installed_as_package_data() -> None:
     code = "from sar_sim.world import urdf_path; p = urdf_path(); print(p, p.is_file())"
     path, exists = _installed_python(code).split()

@@ -1,9 +1,12 @@
-"""Presets are data: complete, read-only, snapshot-tested; experiments live beside them and still load."""
+"""Presets are data: complete, read-only, snapshot-tested; experiments live beside them, each its parent
+(a preset or experiment) with a few changes, and still load."""
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import pytest
 import torch
@@ -11,10 +14,10 @@ import torch
 from sar_agent.checkpoint import save_checkpoint
 from sar_agent.dqn import DQNConfig, DQNLearner
 from sar_agent.envs import DirectEnv
-from sar_agent.presets import PRESETS, learner_config, load_experiment, make_config
+from sar_agent.presets import PRESETS, learner_config, learner_fields, load_experiment, make_config
 from sar_agent.trainer import CHECKPOINT_NAME, RunConfig, Runner, learner_from_checkpoint
 
-from configs import EXPERIMENT_NAMES, EXPERIMENTS, config_named, image_shape_for
+from configs import ALL_NAMES, EXPERIMENT_NAMES, EXPERIMENTS, config_named, image_shape_for
 
 SNAPSHOT = Path(__file__).resolve().parent / "snapshots" / "presets.txt"
 FIELDS = {f.name for f in dataclasses.fields(DQNConfig)} - {"preset", "seed"}
@@ -89,13 +92,51 @@ def test_experiments_keep_the_configs_they_were_measured_with() -> None:
                                                          async_update=overlapped), name
 
 
-def test_learner_config_takes_an_experiment_by_name_or_path(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.chdir(EXPERIMENTS.parent.parent)  # names resolve against launch_scripts/experiments/
+def plain(fields: Mapping[str, Any]) -> dict[str, tuple[type, Any]]:
+    """Fields as YAML holds them (a tuple is a list), each with its type: 1 and 1.0 differ here."""
+    values = {name: list(value) if isinstance(value, tuple) else value for name, value in fields.items()}
+    return {name: (type(value), value) for name, value in values.items()}
+
+
+def test_every_experiment_is_its_parent_with_its_changes() -> None:
+    """The frozen learner is exactly the parent's fields with the changes applied, and every change
+    is a field the parent holds otherwise."""
+    for name in EXPERIMENT_NAMES:
+        experiment = load_experiment(name, EXPERIMENTS)
+        assert plain(experiment.derived(EXPERIMENTS)) == plain(experiment.learner), name
+        parent = plain(learner_fields(experiment.parent, EXPERIMENTS))
+        changes = plain(experiment.changes)
+        assert changes and all(parent[field] != value for field, value in changes.items()), name
+
+
+def test_every_experiment_descends_from_what_it_differs_least_from() -> None:
+    """No preset or other experiment is nearer than its parent (in fields that differ), and its
+    parents lead to a product preset."""
+    fields = {name: plain(learner_fields(name, EXPERIMENTS)) for name in ALL_NAMES}
+    for name in EXPERIMENT_NAMES:
+        experiment = load_experiment(name, EXPERIMENTS)
+        distance = {other: sum(fields[name][f] != fields[other][f] for f in FIELDS) for other in ALL_NAMES
+                    if other != name}
+        nearest = min(distance.values())
+        assert len(experiment.changes) == distance[experiment.parent] == nearest, (
+            name, experiment.parent, sorted(other for other, d in distance.items() if d == nearest))
+        lineage = [name]
+        while lineage[-1] not in PRESETS:
+            lineage.append(load_experiment(lineage[-1], EXPERIMENTS).parent)
+            assert lineage.count(lineage[-1]) == 1, lineage
+
+
+def test_learner_config_takes_an_experiment_by_name_or_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)  # names resolve against the package's experiments/, from anywhere
     assert learner_config(experiment="strong_slack", seed=3) == config_named("strong_slack", seed=3)
     assert learner_config("paper", experiment=str(EXPERIMENTS / "paper_gamma08.yaml")).gamma == 0.8
     assert learner_config("strong") == make_config("strong")
     with pytest.raises(FileNotFoundError, match="no experiment .*rainbow.yaml .*known in .*strong_slack"):
         learner_config(experiment="rainbow")
+    orphan = tmp_path / "orphan.yaml"  # an experiment must say what it derives from
+    orphan.write_text((EXPERIMENTS / "strong_slack.yaml").read_text().replace("parent: strong_nostall\n", ""))
+    with pytest.raises(ValueError, match=r"lacks \['parent'\]"):
+        learner_config(experiment=str(orphan))
 
 
 @pytest.mark.parametrize("name", [*PRESETS, *EXPERIMENT_NAMES])

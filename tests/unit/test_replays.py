@@ -1,4 +1,4 @@
-"""sar_agent.replays.OutcomeSpread: how much of a greedy rate replicas of one evaluation share."""
+"""launch_scripts.experiments.replays.OutcomeSpread: how much of a greedy rate replicas of one evaluation share."""
 
 from __future__ import annotations
 
@@ -6,11 +6,10 @@ import math
 
 import pytest
 
+from launch_scripts.experiments.replays import OutcomeSpread, WheelNoiseEnv
 from sar_agent.envs import DirectEnv
 from sar_agent.task import ACTIONS
 from sar_msgs_py.epuck import WheelSpeeds
-
-from replays import OutcomeSpread, WheelNoiseEnv
 
 
 def test_spread_of_two_replicas_by_hand() -> None:

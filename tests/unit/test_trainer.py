@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 import torch
 
+from launch_scripts.experiments import aux_probe, eval_noise, failure_modes
+from launch_scripts.experiments.failures import MODES, REACHED
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import epsilon_at
 from sar_agent.envs import DirectEnv
@@ -32,7 +34,6 @@ from sar_agent.trainer import (
 )
 
 from configs import config_named
-from failures import MODES, REACHED
 from scripts import load_script
 
 EPISODES, PER_PART, MAX_STEPS = 6, 4, 25
@@ -244,9 +245,8 @@ def test_eval_loads_the_checkpoint_and_acts_greedily(trained: dict[str, Any]) ->
 
 
 def test_failure_modes_script_replays_a_checkpoint(trained: dict[str, Any], capsys: pytest.CaptureFixture) -> None:
-    """launch_scripts/experiments/failure_modes.py: one greedy in-process episode, its ending and its stuck steps."""
-    script = load_script("experiments/failure_modes")
-    assert script.main([str(trained["out"]), "--episodes", "1"]) == 0
+    """launch_scripts.experiments.failure_modes: one greedy in-process episode, its ending and its stuck steps."""
+    assert failure_modes.main([str(trained["out"]), "--episodes", "1"]) == 0
     lines = capsys.readouterr().out.splitlines()
     mode, steps, stalled_steps = re.fullmatch(r"arena   0: (\w+) +steps +(\d+) stalled +(\d+) final distance .* m",
                                               lines[0]).groups()
@@ -256,9 +256,8 @@ def test_failure_modes_script_replays_a_checkpoint(trained: dict[str, Any], caps
 
 
 def test_eval_noise_script_replicates_one_evaluation(trained: dict[str, Any], capsys: pytest.CaptureFixture) -> None:
-    """experiments/eval_noise.py: an exact and a perturbed greedy replica of one arena, and its summary."""
-    script = load_script("experiments/eval_noise")
-    assert script.main([str(trained["out"]), "--episodes", "1", "--replicas", "2", "--wheel-noise", "0.01"]) == 0
+    """launch_scripts.experiments.eval_noise: an exact and a perturbed greedy replica of one arena, and its summary."""
+    assert eval_noise.main([str(trained["out"]), "--episodes", "1", "--replicas", "2", "--wheel-noise", "0.01"]) == 0
     lines = capsys.readouterr().out.splitlines()
     replicas = [re.fullmatch(rf"replica {r}( \(exact\))?: (\d)/1 = .*%, average steps (\d+)\.00", lines[1 + r])
                 for r in (0, 1)]
@@ -270,7 +269,7 @@ def test_eval_noise_script_replicates_one_evaluation(trained: dict[str, Any], ca
     assert lines[6] == (f"average steps: mean over replicas {sum(steps) / 2:.2f}, per replica "
                         f"{min(steps):.2f}-{max(steps):.2f}")
     with pytest.raises(SystemExit):
-        script.main([str(trained["out"]), "--replicas", "1"])  # nothing to compare with
+        eval_noise.main([str(trained["out"]), "--replicas", "1"])  # nothing to compare with
 
 
 def test_eval_defaults_to_400_steps_and_offset_seed(trained: dict[str, Any], tmp_path: Path) -> None:
@@ -578,14 +577,13 @@ def test_a_shift_only_goes_with_evaluation_and_must_exist(mode: str, shift: str)
 
 def test_aux_probe_script_compares_the_head_with_ground_truth(trained: dict[str, Any], tmp_path: Path,
                                                               capsys: pytest.CaptureFixture) -> None:
-    """experiments/aux_probe.py: a run trained with an auxiliary head, probed on one held-out arena."""
+    """launch_scripts.experiments.aux_probe: a run trained with an auxiliary head, probed on one held-out arena."""
     env = DirectEnv()
     try:
         Runner(env, train_run(tmp_path, episodes=2), tiny_dqn("strong_aux"), log=lambda _line: None).execute()
     finally:
         env.close()
-    script = load_script("experiments/aux_probe")
-    assert script.main([str(tmp_path), "--episodes", "1"]) == 0
+    assert aux_probe.main([str(tmp_path), "--episodes", "1"]) == 0
     lines = capsys.readouterr().out.splitlines()
     steps = int(re.fullmatch(rf"{tmp_path}: (\d+) greedy steps in 1 held-out arenas of seed 1000000", lines[0])[1])
     assert 1 <= steps <= 400
@@ -594,7 +592,7 @@ def test_aux_probe_script_compares_the_head_with_ground_truth(trained: dict[str,
     assert re.fullmatch(r"in the view cone: \d+\.\d% right \(always (yes|no): \d+\.\d%\); victim in the cone at "
                         r"\d+\.\d% of the steps", lines[3])
     with pytest.raises(SystemExit, match="no auxiliary head"):
-        script.main([str(trained["out"]), "--episodes", "1"])
+        aux_probe.main([str(trained["out"]), "--episodes", "1"])
 
 
 def test_export_policy_script_ships_the_online_weights_and_config(trained: dict[str, Any], tmp_path: Path) -> None:

@@ -1,12 +1,16 @@
-# Experiment strong_single. Reproduce: launch_scripts/paper_protocol.sh strong_single runs/strong_single
-tested: strong's learner on one frame, synchronous updates, gamma 0.99
-outcome: 'worse: 42.5 % (seed 0) against 72.5 % on two frames (strong_stacked); strong took two frames'
-measured: 2026-12-14, 065fc3f
+# Experiment strong_validated. Reproduce: launch_scripts/paper_protocol.sh strong_validated runs/strong_validated
+tested: strong_nostall plus model selection on 20 validation arenas after parts 4-8 (best.pt)
+outcome: 'no gain: best.pt 70.0 % over seeds 0-3 against 78.1 % for the last weights'
+measured: 2026-12-14, 027c018
+parent: strong_nostall
+changes:
+  validation_episodes: 20
+  validation_from_part: 4
 learner:
   image_shape: [39, 52, 3]
-  frame_stack: 1
+  frame_stack: 2
   num_actions: 5
-  gamma: 0.99
+  gamma: 0.9
   learning_rate: 0.00025
   adam_eps: 0.00015
   batch_size: 32
@@ -27,10 +31,10 @@ learner:
   episodes_per_part: 50
   epsilon_decay_episodes: 25
   torch_threads: 1
-  async_update: false
+  async_update: true
   augment_shift: 0
-  validation_episodes: 0
-  validation_from_part: 1
+  validation_episodes: 20
+  validation_from_part: 4
   randomization: ''
   layout: ''
   aux_weight: 0.0

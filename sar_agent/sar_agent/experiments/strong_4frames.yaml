@@ -1,12 +1,15 @@
-# Experiment deploy_dagger. Reproduce: launch_scripts/paper_protocol.sh deploy_dagger runs/deploy_dagger
-tested: 'strong_nature on the anywhere layout taught by the planner over the true map (DAgger): every training step labelled with the planner action (large-margin loss), the planner taking a step with chance 0.5 falling to 0 at episode 300, epsilon 0.3 -> 0.05 per part'
-outcome: 'not measured yet'
-measured: '2026-12-19, in progress'
+# Experiment strong_4frames. Reproduce: launch_scripts/paper_protocol.sh strong_4frames runs/strong_4frames
+tested: four stacked frames (2 s of motion, as Mnih et al.), gamma 0.99
+outcome: 'worse: 37.5 % (seed 0) against 72.5 % on two frames'
+measured: 2026-12-14, 0e96f6c
+parent: strong_gamma099
+changes:
+  frame_stack: 4
 learner:
   image_shape: [39, 52, 3]
-  frame_stack: 2
+  frame_stack: 4
   num_actions: 5
-  gamma: 0.9
+  gamma: 0.99
   learning_rate: 0.00025
   adam_eps: 0.00015
   batch_size: 32
@@ -21,9 +24,9 @@ learner:
   max_grad_norm: 10.0
   reward_scale: 0.1
   step_cost: 0.0
-  stall_penalty: 2.0
-  epsilon_start: 0.3
-  epsilon_end: 0.05
+  stall_penalty: 0.0
+  epsilon_start: 1.0
+  epsilon_end: 0.1
   episodes_per_part: 50
   epsilon_decay_episodes: 25
   torch_threads: 1
@@ -32,9 +35,9 @@ learner:
   validation_episodes: 0
   validation_from_part: 1
   randomization: ''
-  layout: anywhere
+  layout: ''
   aux_weight: 0.0
-  encoder: nature
+  encoder: small
   memory_size: 0
   sequence_length: 8
   burn_in: 4
@@ -42,7 +45,7 @@ learner:
   demo_margin: 0.8
   demo_weight: 1.0
   demo_pretrain_steps: 0
-  teacher: planner
-  teacher_labels: true
-  teacher_mix: 0.5
-  teacher_mix_episodes: 300
+  teacher: baseline
+  teacher_labels: false
+  teacher_mix: 0.0
+  teacher_mix_episodes: 0

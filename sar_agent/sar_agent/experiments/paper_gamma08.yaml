@@ -1,25 +1,28 @@
-# Experiment strong_nostall_tf2. Reproduce: launch_scripts/paper_protocol.sh strong_nostall_tf2 runs/strong_nostall_tf2
-tested: strong_nostall with a gradient step every 2 env steps instead of 4
-outcome: 'worse and slower: 63.8 % (seeds 0, 1), 37 min sharing the machine'
-measured: 2026-12-14, fc83eeb
+# Experiment paper_gamma08. Reproduce: launch_scripts/paper_protocol.sh paper_gamma08 runs/paper_gamma08
+tested: the paper's DQN at gamma 0.8
+outcome: 'within noise: 50.0 % over seeds 0-3 on 40 arenas (55.8 % on 100) against 51.2 % (52.0 %) at 0.9'
+measured: 2026-12-14, 7275835
+parent: paper
+changes:
+  gamma: 0.8
 learner:
   image_shape: [39, 52, 3]
-  frame_stack: 2
+  frame_stack: 1
   num_actions: 5
-  gamma: 0.9
+  gamma: 0.8
   learning_rate: 0.00025
-  adam_eps: 0.00015
+  adam_eps: 1.0e-08
   batch_size: 32
   buffer_size: 50000
   learning_starts: 1000
-  train_frequency: 2
+  train_frequency: 4
   target_update_interval: 1000
-  double_q: true
-  dueling: true
-  n_step: 3
-  loss: huber
-  max_grad_norm: 10.0
-  reward_scale: 0.1
+  double_q: false
+  dueling: false
+  n_step: 1
+  loss: mse
+  max_grad_norm: null
+  reward_scale: 1.0
   step_cost: 0.0
   stall_penalty: 0.0
   epsilon_start: 1.0
@@ -27,7 +30,7 @@ learner:
   episodes_per_part: 50
   epsilon_decay_episodes: 25
   torch_threads: 1
-  async_update: true
+  async_update: false
   augment_shift: 0
   validation_episodes: 0
   validation_from_part: 1

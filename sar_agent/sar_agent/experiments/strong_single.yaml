@@ -1,25 +1,28 @@
-# Experiment paper_gamma08. Reproduce: launch_scripts/paper_protocol.sh paper_gamma08 runs/paper_gamma08
-tested: the paper's DQN at gamma 0.8
-outcome: 'within noise: 50.0 % over seeds 0-3 on 40 arenas (55.8 % on 100) against 51.2 % (52.0 %) at 0.9'
-measured: 2026-12-14, 7275835
+# Experiment strong_single. Reproduce: launch_scripts/paper_protocol.sh strong_single runs/strong_single
+tested: strong's learner on one frame, synchronous updates, gamma 0.99
+outcome: 'worse: 42.5 % (seed 0) against 72.5 % on two frames (strong_stacked); strong took two frames'
+measured: 2026-12-14, 065fc3f
+parent: strong_stacked
+changes:
+  frame_stack: 1
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 1
   num_actions: 5
-  gamma: 0.8
+  gamma: 0.99
   learning_rate: 0.00025
-  adam_eps: 1.0e-08
+  adam_eps: 0.00015
   batch_size: 32
   buffer_size: 50000
   learning_starts: 1000
   train_frequency: 4
   target_update_interval: 1000
-  double_q: false
-  dueling: false
-  n_step: 1
-  loss: mse
-  max_grad_norm: null
-  reward_scale: 1.0
+  double_q: true
+  dueling: true
+  n_step: 3
+  loss: huber
+  max_grad_norm: 10.0
+  reward_scale: 0.1
   step_cost: 0.0
   stall_penalty: 0.0
   epsilon_start: 1.0

@@ -1,7 +1,10 @@
-# Experiment strong_dr_wide. Reproduce: launch_scripts/paper_protocol.sh strong_dr_wide runs/strong_dr_wide
-tested: 'strong_dr trained with wider randomization, train_wide (light 0.55-1.4, noise up to 6, latency up to 0.3 s, walls up to 0.8 of the way to grey)'
-outcome: 'no gain on the shifts: seed 0 82.5 % nominal, grey_walls 7.5 %, dim_light 60 %, side_light 75 %, pixel_noise 80 %, latency 62.5 % (40 arenas)'
-measured: 2026-12-17, 530f776
+# Experiment strong_nstep5. Reproduce: launch_scripts/paper_protocol.sh strong_nstep5 runs/strong_nstep5
+tested: strong_nostall on 5-step returns instead of 3
+outcome: 'worse: 62.5 % (seed 1) against 72.5 %'
+measured: 2026-12-14, 7275835
+parent: strong_nostall
+changes:
+  n_step: 5
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
@@ -16,12 +19,12 @@ learner:
   target_update_interval: 1000
   double_q: true
   dueling: true
-  n_step: 3
+  n_step: 5
   loss: huber
   max_grad_norm: 10.0
   reward_scale: 0.1
   step_cost: 0.0
-  stall_penalty: 2.0
+  stall_penalty: 0.0
   epsilon_start: 1.0
   epsilon_end: 0.1
   episodes_per_part: 50
@@ -31,7 +34,7 @@ learner:
   augment_shift: 0
   validation_episodes: 0
   validation_from_part: 1
-  randomization: train_wide
+  randomization: ''
   layout: ''
   aux_weight: 0.0
   encoder: small

@@ -1,12 +1,15 @@
-# Experiment strong_4frames. Reproduce: launch_scripts/paper_protocol.sh strong_4frames runs/strong_4frames
-tested: four stacked frames (2 s of motion, as Mnih et al.), gamma 0.99
-outcome: 'worse: 37.5 % (seed 0) against 72.5 % on two frames'
-measured: 2026-12-14, 0e96f6c
+# Experiment strong_dr_nature. Reproduce: launch_scripts/paper_protocol.sh strong_dr_nature runs/strong_dr_nature
+tested: 'strong_dr with the NatureCNN encoder (strong_nature trained on the randomization profile train)'
+outcome: 'worse than both parents: over seeds 0-2, 75.8 % nominal and 13.3 % on grey walls (40 arenas); dim light, side light, noise and latency 73.8-78.8 % over seeds 0-1'
+measured: 2026-12-17, 6d003e2
+parent: strong_dr
+changes:
+  encoder: nature
 learner:
   image_shape: [39, 52, 3]
-  frame_stack: 4
+  frame_stack: 2
   num_actions: 5
-  gamma: 0.99
+  gamma: 0.9
   learning_rate: 0.00025
   adam_eps: 0.00015
   batch_size: 32
@@ -21,7 +24,7 @@ learner:
   max_grad_norm: 10.0
   reward_scale: 0.1
   step_cost: 0.0
-  stall_penalty: 0.0
+  stall_penalty: 2.0
   epsilon_start: 1.0
   epsilon_end: 0.1
   episodes_per_part: 50
@@ -31,10 +34,10 @@ learner:
   augment_shift: 0
   validation_episodes: 0
   validation_from_part: 1
-  randomization: ''
+  randomization: train
   layout: ''
   aux_weight: 0.0
-  encoder: small
+  encoder: nature
   memory_size: 0
   sequence_length: 8
   burn_in: 4

@@ -1,12 +1,15 @@
-# Experiment strong_nostall_gamma08. Reproduce: launch_scripts/paper_protocol.sh strong_nostall_gamma08 runs/strong_nostall_gamma08
-tested: strong_nostall at gamma 0.8
-outcome: 'within noise: 78.8 % (seeds 0, 1) against 80 %'
-measured: 2026-12-14, 7275835
+# Experiment strong_slack. Reproduce: launch_scripts/paper_protocol.sh strong_slack runs/strong_slack
+tested: strong_nostall with a learner-side cost of 0.5 per step
+outcome: 'worse: 71.9 % over seeds 0-3 against 78.1 %'
+measured: 2026-12-14, b52ebbe
+parent: strong_nostall
+changes:
+  step_cost: 0.5
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
   num_actions: 5
-  gamma: 0.8
+  gamma: 0.9
   learning_rate: 0.00025
   adam_eps: 0.00015
   batch_size: 32
@@ -20,7 +23,7 @@ learner:
   loss: huber
   max_grad_norm: 10.0
   reward_scale: 0.1
-  step_cost: 0.0
+  step_cost: 0.5
   stall_penalty: 0.0
   epsilon_start: 1.0
   epsilon_end: 0.1

@@ -2,6 +2,9 @@
 tested: 'strong_dr with the wall colours dealt to the walls at random in half the training arenas (train_shuffle)'
 outcome: 'worse: seed 0 70 % nominal, 25 % on grey_walls (40 arenas); training 65.8 % successful, 232 593 env steps'
 measured: 2026-12-17, b15b77d
+parent: strong_dr
+changes:
+  randomization: train_shuffle
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2

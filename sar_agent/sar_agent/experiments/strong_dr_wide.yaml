@@ -1,7 +1,10 @@
-# Experiment strong_aux. Reproduce: launch_scripts/paper_protocol.sh strong_aux runs/strong_aux
-tested: strong with an auxiliary head that predicts from the image where the victim is (bearing, distance, in the view cone; aux_weight 1)
-outcome: 'no gain: 75 % and 72.5 % (seeds 0, 1; 40 arenas), 77 % and 74 % (100), against strong''s 82.5 % and 70 %, 83 % and 80 %'
-measured: 2026-12-16, aa2fbbc
+# Experiment strong_dr_wide. Reproduce: launch_scripts/paper_protocol.sh strong_dr_wide runs/strong_dr_wide
+tested: 'strong_dr trained with wider randomization, train_wide (light 0.55-1.4, noise up to 6, latency up to 0.3 s, walls up to 0.8 of the way to grey)'
+outcome: 'no gain on the shifts: seed 0 82.5 % nominal, grey_walls 7.5 %, dim_light 60 %, side_light 75 %, pixel_noise 80 %, latency 62.5 % (40 arenas)'
+measured: 2026-12-17, 530f776
+parent: strong_dr
+changes:
+  randomization: train_wide
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
@@ -31,9 +34,9 @@ learner:
   augment_shift: 0
   validation_episodes: 0
   validation_from_part: 1
-  randomization: ''
+  randomization: train_wide
   layout: ''
-  aux_weight: 1.0
+  aux_weight: 0.0
   encoder: small
   memory_size: 0
   sequence_length: 8

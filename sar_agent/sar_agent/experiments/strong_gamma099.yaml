@@ -1,7 +1,10 @@
-# Experiment strong_stacked. Reproduce: launch_scripts/paper_protocol.sh strong_stacked runs/strong_stacked
-tested: strong's learner on two stacked frames, synchronous updates, gamma 0.99
-outcome: 'better than one frame: 72.5 % (seed 0) against 42.5 %; strong took two frames'
-measured: 2026-12-14, fa3f5e2
+# Experiment strong_gamma099. Reproduce: launch_scripts/paper_protocol.sh strong_gamma099 runs/strong_gamma099
+tested: strong's learner (before the stall cost) at gamma 0.99
+outcome: 'worse: 52.5 / 50 % (seeds 0, 1) against 80 / 72.5 % at 0.9; strong took gamma 0.9'
+measured: 2026-12-14, 2692895
+parent: strong_nostall
+changes:
+  gamma: 0.99
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
@@ -27,7 +30,7 @@ learner:
   episodes_per_part: 50
   epsilon_decay_episodes: 25
   torch_threads: 1
-  async_update: false
+  async_update: true
   augment_shift: 0
   validation_episodes: 0
   validation_from_part: 1

@@ -1,14 +1,17 @@
-# Experiment paper_lr1e4. Reproduce: launch_scripts/paper_protocol.sh paper_lr1e4 runs/paper_lr1e4
-tested: the paper's DQN with Adam lr 1e-4 (SB3's and CleanRL's Atari default) instead of 2.5e-4
-outcome: 'no gain: 55.8 % over seeds 0-5 through ROS, but averaged over 8 invisibly perturbed replays seeds 0-3
-  reach 49.1 % against 54.4 %; paper kept 2.5e-4'
-measured: 2026-12-15, 33e8267
+# Experiment paper_gamma099. Reproduce: launch_scripts/paper_protocol.sh paper_gamma099 runs/paper_gamma099
+tested: the paper's DQN at gamma 0.99 (the paper gives no gamma)
+outcome: 'worse: 27.5 % / 323.35 steps greedy on the 40 held-out arenas (seed 0), against 60 % at 0.9; paper took
+  gamma 0.9'
+measured: 2026-12-14, 9195f06
+parent: paper
+changes:
+  gamma: 0.99
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 1
   num_actions: 5
-  gamma: 0.9
-  learning_rate: 0.0001
+  gamma: 0.99
+  learning_rate: 0.00025
   adam_eps: 1.0e-08
   batch_size: 32
   buffer_size: 50000

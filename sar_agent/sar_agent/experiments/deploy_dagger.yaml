@@ -1,7 +1,15 @@
-# Experiment deploy_demos. Reproduce: launch_scripts/paper_protocol.sh deploy_demos runs/deploy_demos
-tested: 'strong_nature on the anywhere layout, its first 50 episodes driven by the baseline controller and kept in replay with a large-margin loss (DQfD), 3000 pre-training steps, epsilon 0.3 -> 0.05 per part'
-outcome: 'worse than its teacher: seed 0 greedy 20 % paper, 20 % swapped on the 40 validation arenas (the baseline controller: 52.5 %, 65 %); training 71.5 % successful, 226 970 env steps'
-measured: 2026-12-19, 373ebd8
+# Experiment deploy_dagger. Reproduce: launch_scripts/paper_protocol.sh deploy_dagger runs/deploy_dagger
+tested: 'strong_nature on the anywhere layout taught by the planner over the true map (DAgger): every training step labelled with the planner action (large-margin loss), the planner taking a step with chance 0.5 falling to 0 at episode 300, epsilon 0.3 -> 0.05 per part'
+outcome: 'not measured yet'
+measured: '2026-12-19, in progress'
+parent: deploy_demos
+changes:
+  demo_episodes: 0
+  demo_pretrain_steps: 0
+  teacher: planner
+  teacher_labels: true
+  teacher_mix: 0.5
+  teacher_mix_episodes: 300
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
@@ -38,11 +46,11 @@ learner:
   memory_size: 0
   sequence_length: 8
   burn_in: 4
-  demo_episodes: 50
+  demo_episodes: 0
   demo_margin: 0.8
   demo_weight: 1.0
-  demo_pretrain_steps: 3000
-  teacher: baseline
-  teacher_labels: false
-  teacher_mix: 0.0
-  teacher_mix_episodes: 0
+  demo_pretrain_steps: 0
+  teacher: planner
+  teacher_labels: true
+  teacher_mix: 0.5
+  teacher_mix_episodes: 300

@@ -1,12 +1,15 @@
-# Experiment strong_validated. Reproduce: launch_scripts/paper_protocol.sh strong_validated runs/strong_validated
-tested: strong_nostall plus model selection on 20 validation arenas after parts 4-8 (best.pt)
-outcome: 'no gain: best.pt 70.0 % over seeds 0-3 against 78.1 % for the last weights'
-measured: 2026-12-14, 027c018
+# Experiment strong_stacked. Reproduce: launch_scripts/paper_protocol.sh strong_stacked runs/strong_stacked
+tested: strong's learner on two stacked frames, synchronous updates, gamma 0.99
+outcome: 'better than one frame: 72.5 % (seed 0) against 42.5 %; strong took two frames'
+measured: 2026-12-14, fa3f5e2
+parent: strong_gamma099
+changes:
+  async_update: false
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
   num_actions: 5
-  gamma: 0.9
+  gamma: 0.99
   learning_rate: 0.00025
   adam_eps: 0.00015
   batch_size: 32
@@ -27,10 +30,10 @@ learner:
   episodes_per_part: 50
   epsilon_decay_episodes: 25
   torch_threads: 1
-  async_update: true
+  async_update: false
   augment_shift: 0
-  validation_episodes: 20
-  validation_from_part: 4
+  validation_episodes: 0
+  validation_from_part: 1
   randomization: ''
   layout: ''
   aux_weight: 0.0

@@ -1,8 +1,10 @@
-# Experiment strong_nostall. Reproduce: launch_scripts/paper_protocol.sh strong_nostall runs/strong_nostall
-tested: strong without its learner-side cost for stuck steps (stall_penalty 0)
-outcome: 'worse: 78.3 % mean over seeds 0-5 on the 40 arenas (77.2 % pooled on 100) against strong''s 82.1 % (85.2
-  %); strong kept the cost'
-measured: 2026-12-14, 0ac5eab
+# Experiment strong_aux. Reproduce: launch_scripts/paper_protocol.sh strong_aux runs/strong_aux
+tested: strong with an auxiliary head that predicts from the image where the victim is (bearing, distance, in the view cone; aux_weight 1)
+outcome: 'no gain: 75 % and 72.5 % (seeds 0, 1; 40 arenas), 77 % and 74 % (100), against strong''s 82.5 % and 70 %, 83 % and 80 %'
+measured: 2026-12-16, aa2fbbc
+parent: strong
+changes:
+  aux_weight: 1.0
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
@@ -22,7 +24,7 @@ learner:
   max_grad_norm: 10.0
   reward_scale: 0.1
   step_cost: 0.0
-  stall_penalty: 0.0
+  stall_penalty: 2.0
   epsilon_start: 1.0
   epsilon_end: 0.1
   episodes_per_part: 50
@@ -34,7 +36,7 @@ learner:
   validation_from_part: 1
   randomization: ''
   layout: ''
-  aux_weight: 0.0
+  aux_weight: 1.0
   encoder: small
   memory_size: 0
   sequence_length: 8

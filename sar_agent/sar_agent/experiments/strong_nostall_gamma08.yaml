@@ -1,12 +1,15 @@
-# Experiment strong_dr_nature. Reproduce: launch_scripts/paper_protocol.sh strong_dr_nature runs/strong_dr_nature
-tested: 'strong_dr with the NatureCNN encoder (strong_nature trained on the randomization profile train)'
-outcome: 'worse than both parents: over seeds 0-2, 75.8 % nominal and 13.3 % on grey walls (40 arenas); dim light, side light, noise and latency 73.8-78.8 % over seeds 0-1'
-measured: 2026-12-17, 6d003e2
+# Experiment strong_nostall_gamma08. Reproduce: launch_scripts/paper_protocol.sh strong_nostall_gamma08 runs/strong_nostall_gamma08
+tested: strong_nostall at gamma 0.8
+outcome: 'within noise: 78.8 % (seeds 0, 1) against 80 %'
+measured: 2026-12-14, 7275835
+parent: strong_nostall
+changes:
+  gamma: 0.8
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
   num_actions: 5
-  gamma: 0.9
+  gamma: 0.8
   learning_rate: 0.00025
   adam_eps: 0.00015
   batch_size: 32
@@ -21,7 +24,7 @@ learner:
   max_grad_norm: 10.0
   reward_scale: 0.1
   step_cost: 0.0
-  stall_penalty: 2.0
+  stall_penalty: 0.0
   epsilon_start: 1.0
   epsilon_end: 0.1
   episodes_per_part: 50
@@ -31,10 +34,10 @@ learner:
   augment_shift: 0
   validation_episodes: 0
   validation_from_part: 1
-  randomization: train
+  randomization: ''
   layout: ''
   aux_weight: 0.0
-  encoder: nature
+  encoder: small
   memory_size: 0
   sequence_length: 8
   burn_in: 4

@@ -1,7 +1,10 @@
-# Experiment strong_nstep5. Reproduce: launch_scripts/paper_protocol.sh strong_nstep5 runs/strong_nstep5
-tested: strong_nostall on 5-step returns instead of 3
-outcome: 'worse: 62.5 % (seed 1) against 72.5 %'
-measured: 2026-12-14, 7275835
+# Experiment strong_nostall_tf2. Reproduce: launch_scripts/paper_protocol.sh strong_nostall_tf2 runs/strong_nostall_tf2
+tested: strong_nostall with a gradient step every 2 env steps instead of 4
+outcome: 'worse and slower: 63.8 % (seeds 0, 1), 37 min sharing the machine'
+measured: 2026-12-14, fc83eeb
+parent: strong_nostall
+changes:
+  train_frequency: 2
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
@@ -12,11 +15,11 @@ learner:
   batch_size: 32
   buffer_size: 50000
   learning_starts: 1000
-  train_frequency: 4
+  train_frequency: 2
   target_update_interval: 1000
   double_q: true
   dueling: true
-  n_step: 5
+  n_step: 3
   loss: huber
   max_grad_norm: 10.0
   reward_scale: 0.1

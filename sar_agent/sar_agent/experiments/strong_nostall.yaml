@@ -1,7 +1,11 @@
-# Experiment strong_slack. Reproduce: launch_scripts/paper_protocol.sh strong_slack runs/strong_slack
-tested: strong_nostall with a learner-side cost of 0.5 per step
-outcome: 'worse: 71.9 % over seeds 0-3 against 78.1 %'
-measured: 2026-12-14, b52ebbe
+# Experiment strong_nostall. Reproduce: launch_scripts/paper_protocol.sh strong_nostall runs/strong_nostall
+tested: strong without its learner-side cost for stuck steps (stall_penalty 0)
+outcome: 'worse: 78.3 % mean over seeds 0-5 on the 40 arenas (77.2 % pooled on 100) against strong''s 82.1 % (85.2
+  %); strong kept the cost'
+measured: 2026-12-14, 0ac5eab
+parent: strong
+changes:
+  stall_penalty: 0.0
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
@@ -20,7 +24,7 @@ learner:
   loss: huber
   max_grad_norm: 10.0
   reward_scale: 0.1
-  step_cost: 0.5
+  step_cost: 0.0
   stall_penalty: 0.0
   epsilon_start: 1.0
   epsilon_end: 0.1

@@ -1,7 +1,10 @@
-# Experiment strong_recurrent. Reproduce: launch_scripts/paper_protocol.sh strong_recurrent runs/strong_recurrent
-tested: 'strong with a recurrent Q-network (DRQN; R2D2 burn-in): a 128-unit GRU between the encoder and the heads, trained on 4 sequences of 8 steps after 4 burn-in steps'
-outcome: 'seed 0: 87.5 % / 109.60 on the 40 held-out arenas, 92 % / 95.90 on the 100 (strong seed 0: 82.5 %, 83 %); one seed, promising'
-measured: 2026-12-17, commit 2a58c0b
+# Experiment strong_augmented. Reproduce: launch_scripts/paper_protocol.sh strong_augmented runs/strong_augmented
+tested: strong_nostall on randomly shifted minibatches (DrQ, 2 px per side)
+outcome: 'no gain: 76.2 % over seeds 0-3 against 78.1 %'
+measured: 2026-12-14, 03488e3
+parent: strong_nostall
+changes:
+  augment_shift: 2
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
@@ -9,7 +12,7 @@ learner:
   gamma: 0.9
   learning_rate: 0.00025
   adam_eps: 0.00015
-  batch_size: 4
+  batch_size: 32
   buffer_size: 50000
   learning_starts: 1000
   train_frequency: 4
@@ -21,21 +24,21 @@ learner:
   max_grad_norm: 10.0
   reward_scale: 0.1
   step_cost: 0.0
-  stall_penalty: 2.0
+  stall_penalty: 0.0
   epsilon_start: 1.0
   epsilon_end: 0.1
   episodes_per_part: 50
   epsilon_decay_episodes: 25
   torch_threads: 1
   async_update: true
-  augment_shift: 0
+  augment_shift: 2
   validation_episodes: 0
   validation_from_part: 1
   randomization: ''
   layout: ''
   aux_weight: 0.0
   encoder: small
-  memory_size: 128
+  memory_size: 0
   sequence_length: 8
   burn_in: 4
   demo_episodes: 0
