@@ -1,18 +1,21 @@
-# Experiment strong_nostall_tf2. Reproduce: launch_scripts/paper_protocol.sh strong_nostall_tf2 runs/strong_nostall_tf2
-tested: strong_nostall with a gradient step every 2 env steps instead of 4
-outcome: 'worse and slower: 63.8 % (seeds 0, 1), 37 min sharing the machine'
-measured: 2026-12-14, fc83eeb
+# Experiment strong_4frames. Reproduce: launch_scripts/paper_protocol.sh strong_4frames runs/strong_4frames
+tested: four stacked frames (2 s of motion, as Mnih et al.), gamma 0.99
+outcome: 'worse: 37.5 % (seed 0) against 72.5 % on two frames'
+measured: 2026-12-14, 0e96f6c
+parent: strong_gamma099
+changes:
+  frame_stack: 4
 learner:
   image_shape: [39, 52, 3]
-  frame_stack: 2
+  frame_stack: 4
   num_actions: 5
-  gamma: 0.9
+  gamma: 0.99
   learning_rate: 0.00025
   adam_eps: 0.00015
   batch_size: 32
   buffer_size: 50000
   learning_starts: 1000
-  train_frequency: 2
+  train_frequency: 4
   target_update_interval: 1000
   double_q: true
   dueling: true

@@ -2,6 +2,14 @@
 tested: 'strong_nature with four stacked frames on the anywhere layout, taught by the planner over the true map (DAgger): every training step labelled with the planner action (large-margin loss, weight 3), the planner taking a step with chance 0.5 falling to 0 at episode 300, epsilon 0.3 -> 0.05 per part'
 outcome: 'not measured yet'
 measured: '2026-12-19, in progress'
+parent: deploy_demos
+changes:
+  demo_episodes: 0
+  demo_pretrain_steps: 0
+  teacher: planner
+  teacher_labels: true
+  teacher_mix: 0.5
+  teacher_mix_episodes: 300
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 4

@@ -2,6 +2,9 @@
 tested: the paper's DQN at gamma 0.8
 outcome: 'within noise: 50.0 % over seeds 0-3 on 40 arenas (55.8 % on 100) against 51.2 % (52.0 %) at 0.9'
 measured: 2026-12-14, 7275835
+parent: paper
+changes:
+  gamma: 0.8
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 1

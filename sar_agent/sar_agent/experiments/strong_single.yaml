@@ -1,12 +1,15 @@
-# Experiment strong_dr_wide. Reproduce: launch_scripts/paper_protocol.sh strong_dr_wide runs/strong_dr_wide
-tested: 'strong_dr trained with wider randomization, train_wide (light 0.55-1.4, noise up to 6, latency up to 0.3 s, walls up to 0.8 of the way to grey)'
-outcome: 'no gain on the shifts: seed 0 82.5 % nominal, grey_walls 7.5 %, dim_light 60 %, side_light 75 %, pixel_noise 80 %, latency 62.5 % (40 arenas)'
-measured: 2026-12-17, 530f776
+# Experiment strong_single. Reproduce: launch_scripts/paper_protocol.sh strong_single runs/strong_single
+tested: strong's learner on one frame, synchronous updates, gamma 0.99
+outcome: 'worse: 42.5 % (seed 0) against 72.5 % on two frames (strong_stacked); strong took two frames'
+measured: 2026-12-14, 065fc3f
+parent: strong_stacked
+changes:
+  frame_stack: 1
 learner:
   image_shape: [39, 52, 3]
-  frame_stack: 2
+  frame_stack: 1
   num_actions: 5
-  gamma: 0.9
+  gamma: 0.99
   learning_rate: 0.00025
   adam_eps: 0.00015
   batch_size: 32
@@ -21,17 +24,17 @@ learner:
   max_grad_norm: 10.0
   reward_scale: 0.1
   step_cost: 0.0
-  stall_penalty: 2.0
+  stall_penalty: 0.0
   epsilon_start: 1.0
   epsilon_end: 0.1
   episodes_per_part: 50
   epsilon_decay_episodes: 25
   torch_threads: 1
-  async_update: true
+  async_update: false
   augment_shift: 0
   validation_episodes: 0
   validation_from_part: 1
-  randomization: train_wide
+  randomization: ''
   layout: ''
   aux_weight: 0.0
   encoder: small

@@ -1,12 +1,15 @@
-# Experiment strong_4frames. Reproduce: launch_scripts/paper_protocol.sh strong_4frames runs/strong_4frames
-tested: four stacked frames (2 s of motion, as Mnih et al.), gamma 0.99
-outcome: 'worse: 37.5 % (seed 0) against 72.5 % on two frames'
-measured: 2026-12-14, 0e96f6c
+# Experiment strong_nstep5. Reproduce: launch_scripts/paper_protocol.sh strong_nstep5 runs/strong_nstep5
+tested: strong_nostall on 5-step returns instead of 3
+outcome: 'worse: 62.5 % (seed 1) against 72.5 %'
+measured: 2026-12-14, 7275835
+parent: strong_nostall
+changes:
+  n_step: 5
 learner:
   image_shape: [39, 52, 3]
-  frame_stack: 4
+  frame_stack: 2
   num_actions: 5
-  gamma: 0.99
+  gamma: 0.9
   learning_rate: 0.00025
   adam_eps: 0.00015
   batch_size: 32
@@ -16,7 +19,7 @@ learner:
   target_update_interval: 1000
   double_q: true
   dueling: true
-  n_step: 3
+  n_step: 5
   loss: huber
   max_grad_norm: 10.0
   reward_scale: 0.1

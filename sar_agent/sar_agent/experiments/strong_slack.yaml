@@ -1,7 +1,10 @@
-# Experiment strong_dr_shuffle. Reproduce: launch_scripts/paper_protocol.sh strong_dr_shuffle runs/strong_dr_shuffle
-tested: 'strong_dr with the wall colours dealt to the walls at random in half the training arenas (train_shuffle)'
-outcome: 'worse: seed 0 70 % nominal, 25 % on grey_walls (40 arenas); training 65.8 % successful, 232 593 env steps'
-measured: 2026-12-17, b15b77d
+# Experiment strong_slack. Reproduce: launch_scripts/paper_protocol.sh strong_slack runs/strong_slack
+tested: strong_nostall with a learner-side cost of 0.5 per step
+outcome: 'worse: 71.9 % over seeds 0-3 against 78.1 %'
+measured: 2026-12-14, b52ebbe
+parent: strong_nostall
+changes:
+  step_cost: 0.5
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
@@ -20,8 +23,8 @@ learner:
   loss: huber
   max_grad_norm: 10.0
   reward_scale: 0.1
-  step_cost: 0.0
-  stall_penalty: 2.0
+  step_cost: 0.5
+  stall_penalty: 0.0
   epsilon_start: 1.0
   epsilon_end: 0.1
   episodes_per_part: 50
@@ -31,7 +34,7 @@ learner:
   augment_shift: 0
   validation_episodes: 0
   validation_from_part: 1
-  randomization: train_shuffle
+  randomization: ''
   layout: ''
   aux_weight: 0.0
   encoder: small

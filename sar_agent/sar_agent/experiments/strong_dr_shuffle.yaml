@@ -1,7 +1,10 @@
-# Experiment strong_aux. Reproduce: launch_scripts/paper_protocol.sh strong_aux runs/strong_aux
-tested: strong with an auxiliary head that predicts from the image where the victim is (bearing, distance, in the view cone; aux_weight 1)
-outcome: 'no gain: 75 % and 72.5 % (seeds 0, 1; 40 arenas), 77 % and 74 % (100), against strong''s 82.5 % and 70 %, 83 % and 80 %'
-measured: 2026-12-16, aa2fbbc
+# Experiment strong_dr_shuffle. Reproduce: launch_scripts/paper_protocol.sh strong_dr_shuffle runs/strong_dr_shuffle
+tested: 'strong_dr with the wall colours dealt to the walls at random in half the training arenas (train_shuffle)'
+outcome: 'worse: seed 0 70 % nominal, 25 % on grey_walls (40 arenas); training 65.8 % successful, 232 593 env steps'
+measured: 2026-12-17, b15b77d
+parent: strong_dr
+changes:
+  randomization: train_shuffle
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
@@ -31,9 +34,9 @@ learner:
   augment_shift: 0
   validation_episodes: 0
   validation_from_part: 1
-  randomization: ''
+  randomization: train_shuffle
   layout: ''
-  aux_weight: 1.0
+  aux_weight: 0.0
   encoder: small
   memory_size: 0
   sequence_length: 8

@@ -1,12 +1,15 @@
-# Experiment strong_stacked. Reproduce: launch_scripts/paper_protocol.sh strong_stacked runs/strong_stacked
-tested: strong's learner on two stacked frames, synchronous updates, gamma 0.99
-outcome: 'better than one frame: 72.5 % (seed 0) against 42.5 %; strong took two frames'
-measured: 2026-12-14, fa3f5e2
+# Experiment strong_dr_wide. Reproduce: launch_scripts/paper_protocol.sh strong_dr_wide runs/strong_dr_wide
+tested: 'strong_dr trained with wider randomization, train_wide (light 0.55-1.4, noise up to 6, latency up to 0.3 s, walls up to 0.8 of the way to grey)'
+outcome: 'no gain on the shifts: seed 0 82.5 % nominal, grey_walls 7.5 %, dim_light 60 %, side_light 75 %, pixel_noise 80 %, latency 62.5 % (40 arenas)'
+measured: 2026-12-17, 530f776
+parent: strong_dr
+changes:
+  randomization: train_wide
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
   num_actions: 5
-  gamma: 0.99
+  gamma: 0.9
   learning_rate: 0.00025
   adam_eps: 0.00015
   batch_size: 32
@@ -21,17 +24,17 @@ learner:
   max_grad_norm: 10.0
   reward_scale: 0.1
   step_cost: 0.0
-  stall_penalty: 0.0
+  stall_penalty: 2.0
   epsilon_start: 1.0
   epsilon_end: 0.1
   episodes_per_part: 50
   epsilon_decay_episodes: 25
   torch_threads: 1
-  async_update: false
+  async_update: true
   augment_shift: 0
   validation_episodes: 0
   validation_from_part: 1
-  randomization: ''
+  randomization: train_wide
   layout: ''
   aux_weight: 0.0
   encoder: small

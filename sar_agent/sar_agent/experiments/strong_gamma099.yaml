@@ -1,12 +1,15 @@
-# Experiment strong_augmented. Reproduce: launch_scripts/paper_protocol.sh strong_augmented runs/strong_augmented
-tested: strong_nostall on randomly shifted minibatches (DrQ, 2 px per side)
-outcome: 'no gain: 76.2 % over seeds 0-3 against 78.1 %'
-measured: 2026-12-14, 03488e3
+# Experiment strong_gamma099. Reproduce: launch_scripts/paper_protocol.sh strong_gamma099 runs/strong_gamma099
+tested: strong's learner (before the stall cost) at gamma 0.99
+outcome: 'worse: 52.5 / 50 % (seeds 0, 1) against 80 / 72.5 % at 0.9; strong took gamma 0.9'
+measured: 2026-12-14, 2692895
+parent: strong_nostall
+changes:
+  gamma: 0.99
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
   num_actions: 5
-  gamma: 0.9
+  gamma: 0.99
   learning_rate: 0.00025
   adam_eps: 0.00015
   batch_size: 32
@@ -28,7 +31,7 @@ learner:
   epsilon_decay_episodes: 25
   torch_threads: 1
   async_update: true
-  augment_shift: 2
+  augment_shift: 0
   validation_episodes: 0
   validation_from_part: 1
   randomization: ''

@@ -1,13 +1,15 @@
-# Experiment strong_nostall. Reproduce: launch_scripts/paper_protocol.sh strong_nostall runs/strong_nostall
-tested: strong without its learner-side cost for stuck steps (stall_penalty 0)
-outcome: 'worse: 78.3 % mean over seeds 0-5 on the 40 arenas (77.2 % pooled on 100) against strong''s 82.1 % (85.2
-  %); strong kept the cost'
-measured: 2026-12-14, 0ac5eab
+# Experiment strong_stacked. Reproduce: launch_scripts/paper_protocol.sh strong_stacked runs/strong_stacked
+tested: strong's learner on two stacked frames, synchronous updates, gamma 0.99
+outcome: 'better than one frame: 72.5 % (seed 0) against 42.5 %; strong took two frames'
+measured: 2026-12-14, fa3f5e2
+parent: strong_gamma099
+changes:
+  async_update: false
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
   num_actions: 5
-  gamma: 0.9
+  gamma: 0.99
   learning_rate: 0.00025
   adam_eps: 0.00015
   batch_size: 32
@@ -28,7 +30,7 @@ learner:
   episodes_per_part: 50
   epsilon_decay_episodes: 25
   torch_threads: 1
-  async_update: true
+  async_update: false
   augment_shift: 0
   validation_episodes: 0
   validation_from_part: 1

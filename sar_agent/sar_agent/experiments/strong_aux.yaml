@@ -1,7 +1,10 @@
-# Experiment deploy_demos. Reproduce: launch_scripts/paper_protocol.sh deploy_demos runs/deploy_demos
-tested: 'strong_nature on the anywhere layout, its first 50 episodes driven by the baseline controller and kept in replay with a large-margin loss (DQfD), 3000 pre-training steps, epsilon 0.3 -> 0.05 per part'
-outcome: 'worse than its teacher: seed 0 greedy 20 % paper, 20 % swapped on the 40 validation arenas (the baseline controller: 52.5 %, 65 %); training 71.5 % successful, 226 970 env steps'
-measured: 2026-12-19, 373ebd8
+# Experiment strong_aux. Reproduce: launch_scripts/paper_protocol.sh strong_aux runs/strong_aux
+tested: strong with an auxiliary head that predicts from the image where the victim is (bearing, distance, in the view cone; aux_weight 1)
+outcome: 'no gain: 75 % and 72.5 % (seeds 0, 1; 40 arenas), 77 % and 74 % (100), against strong''s 82.5 % and 70 %, 83 % and 80 %'
+measured: 2026-12-16, aa2fbbc
+parent: strong
+changes:
+  aux_weight: 1.0
 learner:
   image_shape: [39, 52, 3]
   frame_stack: 2
@@ -22,8 +25,8 @@ learner:
   reward_scale: 0.1
   step_cost: 0.0
   stall_penalty: 2.0
-  epsilon_start: 0.3
-  epsilon_end: 0.05
+  epsilon_start: 1.0
+  epsilon_end: 0.1
   episodes_per_part: 50
   epsilon_decay_episodes: 25
   torch_threads: 1
@@ -32,16 +35,16 @@ learner:
   validation_episodes: 0
   validation_from_part: 1
   randomization: ''
-  layout: anywhere
-  aux_weight: 0.0
-  encoder: nature
+  layout: ''
+  aux_weight: 1.0
+  encoder: small
   memory_size: 0
   sequence_length: 8
   burn_in: 4
-  demo_episodes: 50
+  demo_episodes: 0
   demo_margin: 0.8
   demo_weight: 1.0
-  demo_pretrain_steps: 3000
+  demo_pretrain_steps: 0
   teacher: baseline
   teacher_labels: false
   teacher_mix: 0.0
