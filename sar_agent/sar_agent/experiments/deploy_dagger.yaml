@@ -4,7 +4,9 @@ outcome: 'not measured yet'
 measured: '2026-12-19, in progress'
 parent: deploy_demos
 changes:
+  frame_stack: 4
   demo_episodes: 0
+  demo_weight: 3.0
   demo_pretrain_steps: 0
   teacher: planner
   teacher_labels: true
