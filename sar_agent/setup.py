@@ -5,7 +5,7 @@ PACKAGE = "sar_agent"
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=[PACKAGE, f"{PACKAGE}.bag"],
+    packages=[PACKAGE, f"{PACKAGE}.bag", f"{PACKAGE}.ros"],
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

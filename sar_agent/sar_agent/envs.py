@@ -1,7 +1,8 @@
 """``DirectEnv``: the rescue task on an in-process ``sar_sim`` world, no ROS (the learner's seam).
 
 Both this and ``RosEnv`` offer the Gymnasium API plus ``step_async`` / ``step_wait`` (as SB3's
-VecEnv), so a trainer can start a step, learn while the world moves, then collect the result.
+VecEnv), so a trainer can start a step, learn while the world moves, then collect the result: the
+contract of ``sar_agent.env_contract.RescueEnv``, which both subclass.
 """
 
 from __future__ import annotations
@@ -12,14 +13,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from sar_agent.env_contract import Observation, RescueEnv, StepResult
 from sar_agent.task import ACTIONS, EpisodeTracker, TaskConfig
 from sar_msgs_py.epuck import WheelSpeeds
 from sar_sim.arena import generate_arena
 from sar_sim.config import SimConfig
 from sar_sim.randomization import randomization_named
 from sar_sim.world import World, appearance_for
-
-Observation = np.ndarray  # HxWx3 uint8 camera image
 
 
 class SimulatorLost(RuntimeError):
@@ -76,7 +76,7 @@ class ArenaSequence:
         return chosen
 
 
-class DirectEnv(gym.Env):
+class DirectEnv(RescueEnv):
     metadata = {"render_modes": ["rgb_array"]}
 
     def __init__(self, sim_config: SimConfig | None = None, task_config: TaskConfig | None = None,
@@ -113,7 +113,7 @@ class DirectEnv(gym.Env):
             raise ValueError(f"action {action!r} is not in {self.action_space}")
         self._pending_action = int(action)
 
-    def step_wait(self) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
+    def step_wait(self) -> StepResult:
         if self._pending_action is None or self._tracker is None:
             raise RuntimeError("step_wait() without step_async()")
         self._world.step(self.wheel_speeds(self._pending_action))
@@ -124,10 +124,6 @@ class DirectEnv(gym.Env):
         info = self._info(layout.seed, layout.index) if layout else {}
         info["collision"] = self._world.in_contact()
         return self._last_obs, outcome.reward, outcome.success, outcome.truncated, info
-
-    def step(self, action: int) -> tuple[Observation, float, bool, bool, dict[str, Any]]:
-        self.step_async(action)
-        return self.step_wait()
 
     @property
     def stamp_ns(self) -> int:

@@ -18,6 +18,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from sar_agent.env_contract import RescueEnv, StepResult
 from sar_agent.envs import DirectEnv, SimulatorLost, observation_space
 from sar_agent.task import ACTIONS, TaskConfig
 from sar_sim.config import SimConfig
@@ -49,7 +50,7 @@ def _serve(connection: Connection, sim_config: SimConfig, task_config: TaskConfi
         connection.close()
 
 
-class ProcessEnv(gym.Env):
+class ProcessEnv(RescueEnv):
     metadata = {"render_modes": []}
 
     def __init__(self, sim_config: SimConfig | None = None, task_config: TaskConfig | None = None,
@@ -59,7 +60,7 @@ class ProcessEnv(gym.Env):
         self.robot_name = robot_name
         self.observation_space = observation_space(self.sim_config.image_height, self.sim_config.image_width)
         self.action_space = gym.spaces.Discrete(len(ACTIONS))
-        self.stamp_ns = 0  # sim time of the latest observation (as DirectEnv.stamp_ns)
+        self._stamp_ns = 0  # sim time of the latest observation (as DirectEnv.stamp_ns)
         self._context = multiprocessing.get_context("spawn")  # no fork of a parent that runs torch threads
         self._connection: Connection | None = None
         self._process: multiprocessing.process.BaseProcess | None = None
@@ -84,7 +85,7 @@ class ProcessEnv(gym.Env):
         try:
             if not self._connection.poll(ANSWER_TIMEOUT_SEC):
                 raise SimulatorLost(f"no answer from the world's process in {ANSWER_TIMEOUT_SEC:.0f} s")
-            status, answer, self.stamp_ns = self._connection.recv()
+            status, answer, self._stamp_ns = self._connection.recv()
         except (EOFError, OSError) as error:
             raise SimulatorLost(f"the world's process died (exit code {self._process.exitcode})") from error
         if status == "error":
@@ -103,25 +104,23 @@ class ProcessEnv(gym.Env):
         self._send("step", int(action))
         self._waiting = True
 
-    def step_wait(self) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+    def step_wait(self) -> StepResult:
         if not self._waiting:
             raise RuntimeError("step_wait() without step_async()")
         self._waiting = False
         return self._answer()
 
-    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        self.step_async(action)
-        return self.step_wait()
+    @property
+    def stamp_ns(self) -> int:
+        return self._stamp_ns
 
     @property
     def pid(self) -> int | None:
         return self._process.pid if self._process is not None else None
 
-    def available(self) -> bool:
-        return True  # reconnect() starts a new world
-
     def reconnect(self) -> None:
-        """A new worker in place of a dead (or stuck) one."""
+        """A new worker in place of a dead (or stuck) one: so the world is always available (the
+        base's ``available``), for this starts a new one."""
         self._stop()
         self._start()
 

@@ -16,6 +16,7 @@ import torch
 
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import epsilon_at
+from sar_agent.env_contract import RescueEnv
 from sar_agent.envs import DirectEnv
 from sar_agent.presets import make_config
 from sar_agent.tables import markdown, rate, summarize, table1, table2, table2_cells
@@ -328,7 +329,7 @@ def test_random_mode_needs_no_checkpoint(tmp_path: Path) -> None:
 
 
 # --- a stand-in env -----------------------------------------------------------------------------
-class ScriptedEnv:
+class ScriptedEnv(RescueEnv):
     """A stand-in for RosEnv: distinct images per step, a fixed reward, episodes of max_steps."""
 
     def __init__(self) -> None:
