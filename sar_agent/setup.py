@@ -5,7 +5,7 @@ PACKAGE = "sar_agent"
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=[PACKAGE, f"{PACKAGE}.bag", f"{PACKAGE}.dqn", f"{PACKAGE}.run"],
+    packages=[PACKAGE, f"{PACKAGE}.bag", f"{PACKAGE}.dqn", f"{PACKAGE}.run", f"{PACKAGE}.ros"],
     # The experiments registry (presets.EXPERIMENTS_DIR), found beside the module wherever it runs.
     package_data={PACKAGE: ["experiments/*.yaml"]},
     data_files=[

@@ -18,6 +18,7 @@ from launch_scripts.experiments import aux_probe, eval_noise, failure_modes
 from launch_scripts.experiments.failures import MODES, REACHED
 from sar_agent.checkpoint import load_checkpoint
 from sar_agent.dqn import epsilon_at
+from sar_agent.env_contract import RescueEnv
 from sar_agent.envs import DirectEnv
 from sar_agent.presets import make_config
 from sar_agent.tables import markdown, rate, summarize, table1, table2, table2_cells
@@ -349,7 +350,7 @@ def test_an_episode_is_done_inside_its_round_and_saved_once_the_runs_files_hold_
 
 
 # --- a stand-in env -----------------------------------------------------------------------------
-class ScriptedEnv:
+class ScriptedEnv(RescueEnv):
     """A stand-in for RosEnv: distinct images per step, a fixed reward, episodes of max_steps."""
 
     def __init__(self) -> None:
