@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 from procs import sources_env
 
+from sar_agent.env_contract import RescueEnv
 from sar_agent.trainer import RunConfig, RunFiles, RunFolderBusy, Runner
 
 HOLDER = """
@@ -20,6 +21,19 @@ with RunFiles(RunConfig(mode="eval", eval_episodes=40, output_dir=Path(sys.argv[
     print("held", flush=True)
     time.sleep(120)
 """
+
+
+class UnusedEnv(RescueEnv):
+    """An env no episode may reach: the folder is refused first."""
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):  # type: ignore[override]
+        raise AssertionError("reset on a refused folder")
+
+    def step_async(self, action: int) -> None:
+        raise AssertionError("step on a refused folder")
+
+    def step_wait(self):  # type: ignore[override]
+        raise AssertionError("step on a refused folder")
 
 
 def files(folder: Path, mode: str = "eval", shift: str = "") -> RunFiles:
@@ -46,7 +60,7 @@ def test_execute_refuses_a_busy_folder_before_touching_it(tmp_path: Path) -> Non
     run = RunConfig(mode="random", eval_episodes=2, max_steps=3, output_dir=tmp_path)
     with RunFiles(run).claimed():
         with pytest.raises(RunFolderBusy):
-            Runner(env=object(), run=run, dqn=None, log=lambda _line: None).execute()  # type: ignore[arg-type]
+            Runner(env=UnusedEnv(), run=run, dqn=None, log=lambda _line: None).execute()  # type: ignore[arg-type]
     assert not (tmp_path / "random_2.csv").exists()
 
 

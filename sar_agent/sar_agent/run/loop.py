@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from sar_agent.dqn import DQNConfig, DQNLearner
+from sar_agent.env_contract import RescueEnv
 from sar_agent.run.config import DEFAULT_ROUND_EPISODES, EVAL, TRAIN, RunConfig
 from sar_agent.run.files import RunFiles, RunState
 from sar_agent.run.hooks import RunHooks
@@ -36,7 +37,7 @@ class Runner:
     should_stop: Callable[[], bool] = lambda: False
 
     def __post_init__(self) -> None:
-        self.envs: list[Any] = list(self.env) if isinstance(self.env, (list, tuple)) else [self.env]
+        self.envs: list[RescueEnv] = list(self.env) if isinstance(self.env, (list, tuple)) else [self.env]
         if not self.envs:
             raise ValueError("a run needs at least one env")
         self.files = RunFiles(self.run)

@@ -42,7 +42,7 @@ class OutageSupervisor:
         self.rounds, self.files, self.state, self.run, self.hooks = rounds, files, state, run, hooks
         self.envs = rounds.envs
         self.log, self.should_stop = log, should_stop
-        self._robot_names = [str(getattr(env, "robot_name", "") or index) for index, env in enumerate(self.envs)]
+        self._robot_names = [str(env.robot_name or index) for index, env in enumerate(self.envs)]
         self._down: dict[int, _Outage] = {}  # robots whose world was lost, by index
 
     def whole_round(self, episodes: range, mode: str, arena_seed: int, step_limit: int,
@@ -100,10 +100,9 @@ class OutageSupervisor:
         for robot, env in enumerate(self.envs):
             outage = self._down.get(robot)
             if outage is not None:
-                if now < outage.retry_at or not getattr(env, "available", lambda: True)():
+                if now < outage.retry_at or not env.available():
                     continue
-                if hasattr(env, "reconnect"):
-                    env.reconnect()
+                env.reconnect()
             robots.append(robot)
         return robots
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from sar_agent.checkpoint import generator_state, set_generator_state
 from sar_agent.dqn import DQNConfig, DQNLearner, epsilon_at
+from sar_agent.env_contract import RescueEnv
 from sar_agent.envs import SimulatorLost
 from sar_agent.run.config import BASELINE, EVAL, RANDOM, TRAIN, RunConfig
 from sar_agent.run.hooks import RunHooks
@@ -105,7 +106,7 @@ class RoundCollector:
     """Runs rounds of episodes on the run's robots and makes their records: the episodes' resets,
     steps, transitions (into replay when training, with the learner's updates) and step hooks."""
 
-    def __init__(self, envs: list[Any], run: RunConfig, dqn: DQNConfig, hooks: RunHooks,
+    def __init__(self, envs: list[RescueEnv], run: RunConfig, dqn: DQNConfig, hooks: RunHooks,
                  learner: DQNLearner | None) -> None:
         self.envs, self.run, self.dqn, self.hooks = envs, run, dqn, hooks
         self.learner = learner  # eval: replaced by the weights to evaluate (Runner.prepare)
@@ -130,9 +131,9 @@ class RoundCollector:
             return epsilon_at(episode, self.dqn)
         return {RANDOM: 1.0, BASELINE: 0.0}.get(self.run.mode, self.run.eval_epsilon)
 
-    def _stamp(self, robot: int, info: dict[str, Any]) -> int:
+    def _stamp(self, robot: int) -> int:
         """Sim time of the env's latest observation (an env attribute: info must not depend on history)."""
-        return int(getattr(self.envs[robot], "stamp_ns", info.get("stamp_ns", 0)))
+        return int(self.envs[robot].stamp_ns)
 
     def _choose_actions(self, runs: list[_Episode]) -> None:
         """The next action of each episode under way, in robot order: the baseline controller's (baseline
@@ -243,7 +244,7 @@ class RoundCollector:
         next_pose = info.get("pose")
         transition = _Transition(run.obs, run.action, float(reward), next_obs, terminated, truncated,
                                  StepRecord(run.mode, run.episode, run.steps, run.action, float(reward), run.epsilon,
-                                            run.q_values, run.distance, self._stamp(run.robot, info), run.robot),
+                                            run.q_values, run.distance, self._stamp(run.robot), run.robot),
                                  run.pose is not None and next_pose is not None and stalled(run.pose, next_pose),
                                  run.robot, self._aux_target(run), run.demonstration, run.teacher_action)
         run.pose, run.victim = next_pose, info.get("victim")
