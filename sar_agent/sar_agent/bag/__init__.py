@@ -5,18 +5,14 @@ that needs rclpy and is not imported by this package.
 """
 
 from .common import BagError
+from .mcap_file import WriterConfig
+from .messages import BagMessage, ChannelInfo, TopicInfo
 from .msg_defs import message_definition, type_hash
-from .reader import (
-    BagMessage,
-    ChannelInfo,
-    FileReport,
-    ReadReport,
-    TopicInfo,
-    bag_topics,
-    read_all,
-    read_messages,
-)
-from .writer import BagWriter, QosSpec, RecordPolicy, WriterConfig
+from .qos_profiles import QosSpec
+from .read_report import FileReport, ReadReport
+from .reader import bag_topics, read_all, read_messages
+from .record_policy import RecordPolicy
+from .writer import BagWriter
 
 __all__ = [
     "BagError", "BagMessage", "BagWriter", "ChannelInfo", "FileReport", "QosSpec",

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import Any
+
+import yaml
 
 METADATA_FILE = "metadata.yaml"
 METADATA_KEY = "rosbag2_bagfile_information"
@@ -48,3 +51,8 @@ def file_index(path: Path | str) -> int:
     """The split index of ``<bag>_<index>.mcap`` (-1 when the name has none)."""
     match = _INDEX.search(str(path))
     return int(match.group(1)) if match else -1
+
+
+def dump_yaml(data: Any) -> str:
+    """YAML in rosbag2's layout: keys in insertion order, block style."""
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=False, allow_unicode=True)

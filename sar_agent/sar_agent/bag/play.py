@@ -35,8 +35,8 @@ from sar_msgs_py import names
 
 from .common import BagError, topic_matches
 from .msg_defs import split_type_name
+from .qos_profiles import QosSpec
 from .reader import TopicInfo, bag_topics, read_messages
-from .writer import QosSpec
 
 NODE_NAME = "sar_bag_play"
 _POLL_S = 0.05  # sleep granularity: keeps Ctrl-C and shutdown responsive
