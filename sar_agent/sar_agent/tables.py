@@ -9,10 +9,13 @@ the trainer's ``EpisodeRecord``, or ``bag_report``'s episode rebuilt from a bag.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
-from typing import Any, Protocol
+from collections.abc import Callable, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Protocol
 
 from sar_sim.arena import PAPER_LAYOUT
+
+if TYPE_CHECKING:
+    from sar_agent.run.loop import Runner
 
 # Abdeh et al. 2021: Table 1 (success rate %, minimum steps per training part of 50 episodes) and
 # Table 2 (40 evaluation episodes); their random agent never reached the victim in 400 steps.
@@ -127,3 +130,23 @@ def text(head: Sequence[str], body: Sequence[Sequence[str]]) -> list[str]:
     """A plain table with right-aligned columns, for terminals and logs."""
     widths = [max(len(cell) for cell in column) for column in zip(head, *body)]
     return ["  ".join(cell.rjust(width) for cell, width in zip(row, widths)) for row in (head, *body)]
+
+
+def report_run(runner: Runner, log: Callable[[str], Any]) -> None:
+    """The paper's tables for what this run did, line by line to ``log`` (as bag_report prints them)."""
+    records = runner.records
+    if runner.run.mode == "train":
+        log(f"Table 1 (training, per part of {runner.run.episodes_per_part} episodes):")
+        for line in text(*table1_cells(table1(records, runner.run.episodes_per_part), with_paper=True)):
+            log("  " + line)
+        if runner.validations:
+            log("Validation (greedy, held-out validation arenas), after each part:")
+            head, body = table2_cells([{**entry, "mode": f"after part {entry['part']}"}
+                                       for entry in runner.validations])
+            for line in text(head, body):
+                log("  " + line)
+            log(f"best.pt holds the weights of part {runner.best_validation['part']}")
+    label = (runner.run.mode + (f", layout {runner.run.layout}" if runner.run.layout else "")
+             + (f", shift {runner.run.shift}" if runner.run.shift else ""))
+    head, (cells,) = table2_cells([{"mode": label, **summarize(records)}])
+    log(f"Table 2 ({label}): " + " | ".join(f"{h} {c}" for h, c in zip(head[1:], cells[1:])))
