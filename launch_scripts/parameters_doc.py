@@ -48,7 +48,7 @@ def render() -> str:
         "### Learner overrides",
         "",
         "Unset, they keep the preset's value; any other value reaches the learner's config, which refuses",
-        "what it cannot take (`-p gamma:=-0.5` ends the node with exit 1 and the reason).",
+        "what it cannot take (`-p gamma:=-0.5` ends the node with exit 2 and the reason).",
         "",
         *markdown_table(LEARNER_OVERRIDES),
         "",
