@@ -68,40 +68,6 @@ class PlannerConfig:
             raise ValueError("heading_weight must be >= 0")
 
 
-def _segment_hits_square(start: tuple[float, float], end: tuple[float, float], half: float) -> bool:
-    """Whether the segment crosses the axis-aligned square |x|, |y| <= half (Liang-Barsky clipping)."""
-    t_in, t_out = 0.0, 1.0
-    for origin, delta in ((start[0], end[0] - start[0]), (start[1], end[1] - start[1])):
-        if abs(delta) < 1e-12:
-            if abs(origin) > half:
-                return False
-            continue
-        t_a, t_b = (-half - origin) / delta, (half - origin) / delta
-        t_in, t_out = max(t_in, min(t_a, t_b)), min(t_out, max(t_a, t_b))
-        if t_in > t_out:
-            return False
-    return True
-
-
-def victim_in_sight(pose: tuple[float, float, float], layout: ArenaLayout,
-                    horizontal_fov: float = epuck.CAMERA_HORIZONTAL_FOV) -> bool:
-    """Whether the camera sees the victim's centre: inside its field of view, and no box on the
-    line to it (every box is taller than the camera and the victim)."""
-    x, y, yaw = pose
-    camera = (x + epuck.CAMERA_OFFSET[0] * math.cos(yaw), y + epuck.CAMERA_OFFSET[0] * math.sin(yaw))
-    victim = layout.victim_xy
-    bearing = math.remainder(math.atan2(victim[1] - camera[1], victim[0] - camera[0]) - yaw, math.tau)
-    if abs(bearing) > horizontal_fov / 2:
-        return False
-    for box in layout.obstacles:
-        c, s = math.cos(box.yaw), math.sin(box.yaw)
-        start = (c * (camera[0] - box.x) + s * (camera[1] - box.y), -s * (camera[0] - box.x) + c * (camera[1] - box.y))
-        end = (c * (victim[0] - box.x) + s * (victim[1] - box.y), -s * (victim[0] - box.x) + c * (victim[1] - box.y))
-        if _segment_hits_square(start, end, box.size / 2):
-            return False
-    return True
-
-
 def _rollout(pose: tuple[float, float, float], action: int, period: float) -> tuple[float, float, float]:
     """The pose after one control period of ``action`` (exact arc of the unicycle model)."""
     x, y, yaw = pose

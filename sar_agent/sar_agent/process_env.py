@@ -23,7 +23,7 @@ from sar_agent.envs import DirectEnv, SimulatorLost, observation_space
 from sar_agent.task import ACTIONS, TaskConfig
 from sar_sim.config import SimConfig
 
-ANSWER_TIMEOUT_SEC = 60.0  # wall s for a reset or step: far beyond one (about 4 ms), for a swapping machine
+ANSWER_TIMEOUT_SEC = 60.0  # wall s for a reset or step: far beyond one (docs/benchmarks.md), for a swapping machine
 
 
 def _serve(connection: Connection, sim_config: SimConfig, task_config: TaskConfig) -> None:

@@ -36,8 +36,8 @@ class SimConfig:
     # 0.5 s per action: the paper's shortest success (21 steps over >= ~1.3 m at the e-puck's
     # 0.126 m/s top speed) implies actions of about 0.5 s.
     control_period: float = 0.5  # s
-    # 60 sub-steps per action and 10 solver iterations: within 5% of ideal differential-drive
-    # kinematics (measured in tests/unit/test_world.py) at about 3x the speed of Bullet's defaults.
+    # 60 sub-steps per action and 10 solver iterations: the kinematics tests/unit/test_world.py
+    # bounds, at a fraction of Bullet's default cost (docs/design.md, "The simulator").
     physics_hz: int = 120
     solver_iterations: int = 10
     image_width: int = epuck.CAMERA_WIDTH

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sar_agent.envs import DirectEnv
-from sar_agent.planner import PlannerConfig, PlannerTeacher, _rollout, victim_in_sight
+from sar_agent.planner import PlannerConfig, PlannerTeacher, _rollout
 from sar_agent.presets import make_config
 from sar_agent.task import ACTIONS
 from sar_agent.teaching import ArenaMismatch, Teachers, teacher_mix_at
@@ -83,17 +83,6 @@ def test_never_pushes_into_a_box_it_is_pressed_against() -> None:
     assert teacher.depth_at(*contact[:2]) == pytest.approx(-0.001, abs=0.003)
     assert teacher.score(contact, (FORWARD, FORWARD)) == math.inf
     assert teacher.act(contact) in {TURN_LEFT, TURN_RIGHT}
-
-
-def test_the_victim_is_in_sight_inside_the_view_and_unless_a_box_hides_it() -> None:
-    arena = open_arena((-0.6, 0.0))
-    assert victim_in_sight((0.4, 0.0, math.pi), arena)
-    assert victim_in_sight((0.4, 0.0, math.pi - 0.35), arena)  # inside half the 48 deg field of view
-    assert not victim_in_sight((0.4, 0.0, math.pi - 0.5), arena)
-    assert not victim_in_sight((0.4, 0.0, 0.0), arena)  # behind the robot
-    hidden = open_arena((-0.6, 0.0), (Obstacle(0.0, 0.0, 0.7, 0.1),))
-    assert not victim_in_sight((0.4, 0.0, math.pi), hidden)
-    assert victim_in_sight((0.4, 0.3, math.pi + math.atan2(0.3, 1.0)), hidden)  # the line passes beside it
 
 
 @pytest.mark.parametrize("layout", ["paper", "anywhere"])

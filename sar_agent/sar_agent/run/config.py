@@ -21,10 +21,9 @@ VALIDATION_SEED_OFFSET = 2_000_000  # nor evaluation
 TEST_ARENA_SEED = 5_000_000
 EVAL_STEP_LIMIT = 400  # the paper's evaluation episodes
 # Episodes per round with several robots, unless round_episodes says otherwise. A robot that ends
-# its episode early waits for the round's longest one: with rounds of one episode per robot, two
-# robots stepped 1.47 at a time on average in the protocol (episodes last 30 to 1000 steps), with
-# 25 they stepped 1.95 at a time and the run took 16.3 min instead of 26.8 (docs/benchmarks.md).
-# The price: a run killed mid-round does that round again.
+# its episode early waits for the round's longest one, so short rounds leave robots idle (measured in
+# docs/benchmarks.md, bench_robots.py). The price of long ones: a run killed mid-round does that
+# round again.
 DEFAULT_ROUND_EPISODES = 25
 
 
