@@ -1,6 +1,6 @@
 # Experiment deploy_dagger. Reproduce: launch_scripts/paper_protocol.sh deploy_dagger runs/deploy_dagger
 tested: 'strong_nature with four stacked frames on the anywhere layout, taught by the planner over the true map (DAgger): every training step labelled with the planner action (large-margin loss, weight 3), the planner taking a step with chance 0.5 falling to 0 at episode 300, epsilon 0.3 -> 0.05 per part'
-outcome: 'the best learner where the arena tells nothing, short of the targets: seed 0 greedy through ROS, test split 67.5 % paper, 65 % swapped, 72.5 % anywhere, 60 % grey walls (the baseline controller: 47.5, 52.5, 60, 40 %); training 99.25 % successful, 54 388 env steps'
+outcome: 'the best learner where the arena tells nothing, short of the targets: seed 0 greedy through ROS, test split 67.5 % paper, 65 % swapped, 72.5 % anywhere, 60 % grey walls (the baseline controller: 47.5, 52.5, 60, 40 %), but below it on latency (20 %) and grey boxes (45 %); training 99.25 % successful, 54 388 env steps'
 measured: '2026-12-19, 3e08099'
 parent: deploy_demos
 changes:
