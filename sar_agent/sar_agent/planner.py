@@ -90,10 +90,8 @@ class PlannerTeacher:
         self.cost_to_go = np.zeros((cells, cells))
         self.depth = np.zeros((cells, cells))  # m the robot's centre is inside a grown box or wall (< 0: outside)
         self._sequences = list(itertools.product(range(len(ACTIONS)), repeat=self.config.horizon))
-        self.layout: ArenaLayout | None = None
 
     def reset(self, layout: ArenaLayout) -> None:
-        self.layout = layout
         self.depth = self._depth(layout)
         self.cost_to_go = self._wavefront(self._cell_costs(self.depth), layout.victim_xy)
 

@@ -42,7 +42,6 @@ class Teachers:
     def __init__(self, robots: int, baseline_mode: bool, training: bool, cfg: DQNConfig,
                  arena_config: ArenaConfig | None = None) -> None:
         self.cfg = cfg
-        self.training = training
         demonstrating = training and cfg.demo_episodes > 0
         self.baseline_drives = baseline_mode or (demonstrating and cfg.teacher == BASELINE_TEACHER)
         self.planner_needed = training and cfg.teacher == PLANNER_TEACHER and (
