@@ -7,9 +7,12 @@ start-up) to the last episode. Mode ``train_process``: train with the learner's 
 process of their own (``learner_process``). Mode ``inprocess``: the same random collection without ROS, N
 ``ProcessEnv`` worlds (a process each) behind the same Runner. Prints steps/s, the ratio to N = 1
 and the scaling efficiency steps/s(N) / (N x steps/s(1)), and the same per core of this machine.
+``--rounds R`` repeats every configuration, interleaved, and prints medians and per-round ratios to
+the first configuration.
 
     .venv/bin/python benchmarks/bench_robots.py [--robots 1 2 3] [--episodes 24] [--max-steps 100]
                                                 [--preset strong] [--modes random train train_process]
+                                                [--rounds 3]
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import argparse
 import csv
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -148,6 +152,19 @@ def measure_in_process(robots: int, episodes: int, max_steps: int, out: Path) ->
     return counted / (marks[-1][0] - marks[first][0])
 
 
+def run_one(mode: str, robots: int, args: argparse.Namespace, out: Path) -> tuple[float, str]:
+    """(env steps/s, the CPU figures to print) of one run."""
+    if mode == "inprocess":
+        return measure_in_process(robots, args.episodes, args.max_steps, out), ""
+    rate = measure(mode, robots, args.episodes, args.max_steps, args.preset, out, args.polling)
+    busy = f", {CPU_BUSY[0]:.2f} cores busy" if CPU_BUSY else ""
+    if CPU_BY_ROLE:  # CPU ms per env step of the whole run, by process
+        total_steps = steps_in(out / ("episodes.csv" if mode.startswith("train") else f"random_{args.episodes}.csv"))[1]
+        busy += "; CPU ms per env step: " + ", ".join(
+            f"{role} {1000 * cpu / max(total_steps, 1):.2f}" for role, cpu in sorted(CPU_BY_ROLE.items()))
+    return rate, busy
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--robots", type=int, nargs="+", default=[1, 2, 3])
@@ -158,28 +175,41 @@ def main() -> int:
                         choices=["random", "train", "train_process", "inprocess"],
                         help="train_process: train with the learner in a process of its own (learner_process)")
     parser.add_argument("--polling", action="store_true", help="keep the nodes' polling waits (default: block)")
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="repeat every configuration, interleaved; medians and ratios over the rounds")
     args = parser.parse_args()
     cores = os.cpu_count() or 1
     print(f"{cores} cores; {args.episodes} episodes of at most {args.max_steps} steps per run; lockstep; "
           f"preset {args.preset} in train mode; ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}")
+    # The machine's speed drifts by up to 2x over minutes (measured): compare configurations only
+    # within a round, where they ran back to back, and report the median of those ratios.
+    rates: dict[tuple[str, int], list[float]] = {}
     with tempfile.TemporaryDirectory(prefix="bench_robots_") as folder:
-        for mode in args.modes:
-            base = None
-            for robots in args.robots:
-                out = Path(folder) / f"{mode}_{robots}"
-                rate = (measure_in_process(robots, args.episodes, args.max_steps, out) if mode == "inprocess" else
-                        measure(mode, robots, args.episodes, args.max_steps, args.preset, out, args.polling))
-                base = base or (rate if robots == 1 else None)
-                ratio = f"{rate / base:5.2f}x N=1, efficiency {rate / (robots * base):4.2f}" if base else ""
-                busy = f", {CPU_BUSY[0]:.2f} cores busy" if mode != "inprocess" and CPU_BUSY else ""
-                if mode != "inprocess" and CPU_BY_ROLE:  # CPU ms per env step of the whole run, by process
-                    total_steps = steps_in(out / ("episodes.csv" if mode.startswith("train")
-                                                  else f"random_{args.episodes}.csv"))[1]
-                    busy += "; CPU ms per env step: " + ", ".join(
-                        f"{role} {1000 * cpu / max(total_steps, 1):.2f}" for role, cpu in sorted(CPU_BY_ROLE.items()))
-                print(f"{mode} N={robots}: {rate:7.1f} env steps/s ({rate / cores:6.1f} per core) {ratio}{busy}",
-                      flush=True)
+        for round_number in range(1, args.rounds + 1):
+            for mode in args.modes:
+                for robots in args.robots:
+                    out = Path(folder) / f"{mode}_{robots}_{round_number}"
+                    rate, busy = run_one(mode, robots, args, out)
+                    rates.setdefault((mode, robots), []).append(rate)
+                    one = rates.get((mode, 1), [None])[-1]
+                    ratio = f"{rate / one:5.2f}x N=1, efficiency {rate / (robots * one):4.2f}" if one else ""
+                    print(f"round {round_number} {mode} N={robots}: {rate:7.1f} env steps/s "
+                          f"({rate / cores:6.1f} per core) {ratio}{busy}", flush=True)
+    if args.rounds > 1:
+        print_summary(rates, args)
     return 0
+
+
+def print_summary(rates: dict[tuple[str, int], list[float]], args: argparse.Namespace) -> None:
+    """Medians per configuration and, per round, ratios against the first configuration listed."""
+    reference = (args.modes[0], args.robots[0])
+    print(f"medians over {args.rounds} rounds; ratio: median of the per-round ratios to {reference[0]} "
+          f"N={reference[1]}")
+    for (mode, robots), values in rates.items():
+        ratios = [value / base for value, base in zip(values, rates[reference])]
+        label = f"{mode} N={robots}"
+        print(f"  {label:20s} {statistics.median(values):7.1f} env steps/s   "
+              f"ratio {statistics.median(ratios):5.2f}x  (rounds: {', '.join(f'{r:.2f}' for r in ratios)})")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 # The paper's full protocol for one preset (or registered experiment): train 400 episodes (8 parts
 # of 50), then evaluate 40 and 100 held-out arenas (the last weights, and best.pt when the
 # configuration validates), plus the random agent on 40; every step through the ROS graph.
-#   launch_scripts/paper_protocol.sh paper runs/paper      # or: strong, strong_nature, strong_dr runs/<preset>
+#   launch_scripts/paper_protocol.sh paper runs/paper      # or: strong, strong_nature, strong_dr, deploy runs/<preset>
 #   launch_scripts/paper_protocol.sh strong runs/strong_seed1 -p seed:=1   # extra -p: training only
 #   launch_scripts/paper_protocol.sh strong_nostall runs/strong_nostall    # sar_agent/sar_agent/experiments/*.yaml
 # Evaluation always uses the default held-out arenas (eval_seed 1000000), whatever the training seed.

@@ -15,7 +15,7 @@ setup(
         (f"share/{PACKAGE}/launch", ["launch/train.launch.py"]),
         # Trained policies (weights and config, loaded with weights_only=True) and their model cards.
         *((f"share/{PACKAGE}/policies/{name}", [f"policies/{name}/policy.pt", f"policies/{name}/MODEL_CARD.md"])
-          for name in ("strong", "strong_nature")),
+          for name in ("strong", "strong_nature", "deploy")),
     ],
     install_requires=["setuptools", "numpy", "torch", "gymnasium", "mcap", "mcap-ros2-support",
                       "matplotlib", "pillow", "pyyaml", "tensorboard"],

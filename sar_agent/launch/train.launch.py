@@ -26,7 +26,8 @@ from sar_msgs_py import names
 ARGUMENTS: Mapping[str, tuple[str, str]] = {
     "mode": ("train", "train | eval | random"),
     "preset": ("paper", "paper | strong | strong_nature (strong with the NatureCNN encoder) | "
-                        "strong_dr (strong trained with domain randomization)"),
+                        "strong_dr (strong trained with domain randomization) | "
+                        "deploy (taught by a planner to look for the victim anywhere)"),
     "episodes": ("400", "training episodes"),
     "eval_episodes": ("40", "episodes of eval and random"),
     "output_dir": ("runs/default", "the agent's run folder"),

@@ -68,6 +68,18 @@ PRESETS: Mapping[str, Mapping[str, Any]] = MappingProxyType({
         **_PROTOCOL, "frame_stack": 2, "gamma": 0.9, "learning_rate": 2.5e-4, "adam_eps": 1.5e-4,
         "double_q": True, "dueling": True, "n_step": 3, "loss": "huber", "max_grad_norm": 10.0,
         "reward_scale": 0.1, "stall_penalty": 2.0, "async_update": True, "randomization": "train"}),
+    # A policy that looks for the victim, for arenas that do not say where it is: `strong_nature`
+    # with four stacked frames, trained on the `anywhere` layout (victim and robot uniform over the
+    # floor) and taught by the planner over the true map (DAgger: its action labels every step,
+    # large-margin loss, weight 3, and it takes a step with chance 0.5, falling to 0 at episode
+    # 300); epsilon 0.3 -> 0.05 in each part (docs/results.md, "Where the arena tells nothing").
+    "deploy": MappingProxyType({
+        **_PROTOCOL, "frame_stack": 4, "gamma": 0.9, "learning_rate": 2.5e-4, "adam_eps": 1.5e-4,
+        "double_q": True, "dueling": True, "n_step": 3, "loss": "huber", "max_grad_norm": 10.0,
+        "reward_scale": 0.1, "stall_penalty": 2.0, "async_update": True, "randomization": "",
+        "encoder": "nature", "epsilon_start": 0.3, "epsilon_end": 0.05, "layout": "anywhere",
+        "demo_weight": 3.0, "teacher": "planner", "teacher_labels": True, "teacher_labels_in_view": False,
+        "teacher_mix": 0.5, "teacher_mix_episodes": 300}),
 })
 
 # Package data beside this module, so a name resolves wherever the node runs (installed or from the repository).

@@ -70,9 +70,15 @@ def test_bench_soak_samples_both_nodes_of_a_training_run(tmp_path: Path) -> None
 
 def test_bench_robots_prints_steps_per_second_and_scaling_for_one_and_two_robots() -> None:
     text = run_benchmark("bench_robots.py", "--robots", "1", "2", "--episodes", "4", "--max-steps", "15",
-                         "--modes", "random")
-    assert re.search(rf"random N=1: +{FIGURE} env steps/s", text), text
-    assert re.search(rf"random N=2: +{FIGURE} env steps/s .* {FIGURE}x N=1, efficiency {FIGURE}", text), text
+                         "--modes", "random", "--rounds", "2")
+    for round_number in (1, 2):
+        assert re.search(rf"round {round_number} random N=1: +{FIGURE} env steps/s", text), text
+        assert re.search(rf"round {round_number} random N=2: +{FIGURE} env steps/s .* {FIGURE}x N=1, "
+                         rf"efficiency {FIGURE}", text), text
+    # Medians over the rounds, and each configuration's ratio to the first, taken round by round.
+    assert re.search(rf"random N=1 +{FIGURE} env steps/s +ratio +1\.00x", text), text
+    assert re.search(rf"random N=2 +{FIGURE} env steps/s +ratio +{FIGURE}x +\(rounds: {FIGURE}, {FIGURE}\)",
+                     text), text
 
 
 def test_peers_trains_sb3_dqn_on_the_run_s_budget_and_writes_summaries_beside_it(tmp_path: Path) -> None:

@@ -64,7 +64,7 @@ def test_the_ament_index_lists_the_packages_with_their_launch_and_config_files(w
     share = {p: Path(found[p][1]) for p in PACKAGES}
     assert (share["sar_agent"] / "launch" / "train.launch.py").is_file()
     assert (share["sar_agent"] / "config" / "agent.yaml").is_file()
-    for policy in ("strong", "strong_nature"):
+    for policy in ("strong", "strong_nature", "deploy"):
         assert (share["sar_agent"] / "policies" / policy / "policy.pt").is_file(), policy
     assert (share["sar_sim"] / "config" / "sim.yaml").is_file()
 

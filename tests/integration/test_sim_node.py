@@ -571,6 +571,23 @@ def test_parameters_are_respected(ros: Ros, log_dir: Path) -> None:
     assert code == 0, f"exit {code} on SIGINT\n" + custom.tail()
 
 
+def test_full_size_frames_arrive_whole_once_per_command(ros: Ros, log_dir: Path) -> None:
+    # A 640x480 rgb8 frame (921 600 bytes, far over one UDP datagram: Fast DDS fragments it) arrives
+    # whole, with its stamp, once per lockstep command.
+    large = Sim(ros, log_dir, "large", {"image_width": 640, "image_height": 480}, namespace="/large")
+    try:
+        large.wait_ready()
+        observations = _lockstep_run(large, large.cmd_vel, [twist(0.1), twist(0.0, 1.0), twist(0.1)],
+                                     period_ns=500_000_000)
+        frames = [image_to_array(observation["image_raw"]) for observation in observations]
+        assert all(frame.shape == (480, 640, 3) for frame in frames)
+        assert all(len(observation["image_raw"].data) == 640 * 480 * 3 for observation in observations)
+        assert not np.array_equal(frames[0], frames[1])  # the robot turned: a new frame, not a stale one
+    finally:
+        code = large.stop()
+    assert code == 0, f"exit {code} on SIGINT\n" + large.tail()
+
+
 def _free_run_arena(seed: int = 0, length: float = 0.3) -> int:
     """The first arena of ``seed`` in which the robot can drive ``length`` straight ahead."""
     cfg = ArenaConfig()

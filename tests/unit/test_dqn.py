@@ -80,7 +80,7 @@ def stored_transitions(learner: DQNLearner) -> list[tuple[int, int, float, int, 
 def test_make_config_overrides_and_rejects_unknowns() -> None:
     assert make_config("strong", seed=7).seed == 7
     assert make_config("paper", image_shape=[20, 30, 3]).image_shape == (20, 30, 3)
-    with pytest.raises(ValueError, match="presets: paper, strong, strong_nature, strong_dr .*experiment"):
+    with pytest.raises(ValueError, match="presets: paper, strong, strong_nature, strong_dr, deploy .*experiment"):
         make_config("rainbow")
     with pytest.raises(ValueError, match="lr"):
         make_config("paper", lr=1e-3)

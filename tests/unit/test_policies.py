@@ -17,8 +17,8 @@ POLICIES = Path(__file__).resolve().parents[2] / "sar_agent" / "policies"
 SHIPPED = sorted(p.parent.name for p in POLICIES.glob("*/policy.pt"))
 
 
-def test_the_strong_and_strong_nature_policies_are_shipped() -> None:
-    assert {"strong", "strong_nature"} <= set(SHIPPED)
+def test_the_strong_strong_nature_and_deploy_policies_are_shipped() -> None:
+    assert {"strong", "strong_nature", "deploy"} <= set(SHIPPED)
 
 
 @pytest.mark.parametrize("name", SHIPPED)

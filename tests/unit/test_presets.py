@@ -37,7 +37,7 @@ def test_every_preset_resolves_to_its_committed_snapshot() -> None:
 
 
 def test_presets_are_complete_and_read_only() -> None:
-    assert list(PRESETS) == ["paper", "strong", "strong_nature", "strong_dr"]
+    assert list(PRESETS) == ["paper", "strong", "strong_nature", "strong_dr", "deploy"]
     for name, fields in PRESETS.items():
         assert set(fields) == FIELDS, (name, FIELDS ^ set(fields))
         with pytest.raises(TypeError):
@@ -58,6 +58,15 @@ def test_strong_nature_is_strong_with_the_nature_encoder() -> None:
     strong = make_config("strong")
     assert make_config("strong_nature") == dataclasses.replace(strong, preset="strong_nature", encoder="nature")
     assert strong.encoder == "small"
+
+
+def test_deploy_is_strong_nature_taught_by_the_planner_on_the_anywhere_layout() -> None:
+    deploy, nature = make_config("deploy"), make_config("strong_nature")
+    assert (deploy.encoder, deploy.frame_stack, deploy.layout) == ("nature", 4, "anywhere")
+    assert (deploy.teacher, deploy.teacher_labels, deploy.teacher_labels_in_view) == ("planner", True, False)
+    assert (deploy.teacher_mix, deploy.teacher_mix_episodes, deploy.demo_weight) == (0.5, 300, 3.0)
+    assert (deploy.epsilon_start, deploy.epsilon_end) == (0.3, 0.05)
+    assert (deploy.episodes_per_part, deploy.gamma, deploy.n_step) == (nature.episodes_per_part, nature.gamma, 3)
 
 
 def test_no_experiment_is_named_after_a_preset() -> None:
