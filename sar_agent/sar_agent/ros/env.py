@@ -106,6 +106,9 @@ class RosEnv(RescueEnv):
     def _wait_for_manual_reset(self) -> int:
         """Stops the robot and waits for ~/episode_ready; returns the stamp the episode starts after
         (observations older than the call show the robot before it was put in place)."""
+        # The stop must reach the driver: a command sent before discovery has matched its
+        # subscription is lost, and the robot would roll on while the operator places it.
+        self._commands.wait_for_subscriber()
         self._commands.send(STOPPED, self._intake.pairing.latest_stamp_ns)
         self._simulator.wait_for_episode_ready()
         # What queued up while the robot was carried shows it before it was in place: take it all,
