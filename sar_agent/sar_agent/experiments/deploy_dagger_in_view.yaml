@@ -1,6 +1,6 @@
 # Experiment deploy_dagger_in_view. Reproduce: launch_scripts/paper_protocol.sh deploy_dagger_in_view runs/deploy_dagger_in_view
 tested: 'deploy (trained as the experiment deploy_dagger) with the planner labels kept only on steps whose frame shows the victim (the baseline controller detector); the other steps learn from the TD loss alone, the planner still taking steps with chance 0.5 falling to 0 at episode 300'
-outcome: 'no better than deploy over seeds: three seeds greedy through ROS, validation means 66.7 % paper, 60.8 % swapped, 60.8 % anywhere (deploy, two seeds: 61.3, 71.3, 68.8 %), test means 60.0, 62.5, 69.2 % (deploy: 70.0, 65.0, 76.3 %); seed 0 alone led (77.5, 75, 77.5 % validation); training 97.8-98.5 % successful'
+outcome: 'no better than deploy over seeds: three seeds greedy through ROS, validation means 66.7 % paper, 60.8 % swapped, 60.8 % anywhere (deploy, three seeds: 70.0, 63.3, 69.2 %), test means 60.0, 62.5, 69.2 % (deploy: 72.5, 62.5, 75.8 %); seed 0 alone led (77.5, 75, 77.5 % validation); training 97.8-98.5 % successful'
 measured: '2026-12-20, 1a9536b'
 parent: deploy
 changes:
