@@ -89,11 +89,19 @@ class PlannerTeacher:
         self._x, self._y = np.meshgrid(centres, centres, indexing="ij")  # cost_to_go[i, j] at (x_i, y_j)
         self.cost_to_go = np.zeros((cells, cells))
         self.depth = np.zeros((cells, cells))  # m the robot's centre is inside a grown box or wall (< 0: outside)
+        self._costs = np.ones((cells, cells))
         self._sequences = list(itertools.product(range(len(ACTIONS)), repeat=self.config.horizon))
+        self._turning_sequences = [sequence for sequence in self._sequences if ACTIONS[sequence[0]].turns_on_the_spot]
 
-    def reset(self, layout: ArenaLayout) -> None:
+    def reset(self, layout: ArenaLayout, goal_xy: tuple[float, float] | None = None) -> None:
+        """The arena's boxes, and the way to ``goal_xy`` (default: its victim)."""
         self.depth = self._depth(layout)
-        self.cost_to_go = self._wavefront(self._cell_costs(self.depth), layout.victim_xy)
+        self._costs = self._cell_costs(self.depth)
+        self.aim(layout.victim_xy if goal_xy is None else goal_xy)
+
+    def aim(self, goal_xy: tuple[float, float]) -> None:
+        """The way to another goal in the same arena (one wavefront; the boxes are kept)."""
+        self.cost_to_go = self._wavefront(self._costs, goal_xy)
 
     def _depth(self, layout: ArenaLayout) -> np.ndarray:
         cfg = self.config
@@ -114,12 +122,12 @@ class PlannerTeacher:
         costs[depth > -cfg.blocked_margin] = cfg.blocked_cost
         return costs
 
-    def _wavefront(self, costs: np.ndarray, victim_xy: tuple[float, float]) -> np.ndarray:
+    def _wavefront(self, costs: np.ndarray, goal_xy: tuple[float, float]) -> np.ndarray:
         """Cost to go to the goal cells from every cell (Bellman-Ford sweeps over the 8 neighbours,
         vectorised: each sweep relaxes every cell at once, until nothing changes)."""
         cfg = self.config
         distance = np.full(costs.shape, np.inf)
-        distance[np.hypot(self._x - victim_xy[0], self._y - victim_xy[1]) <= cfg.goal_radius] = 0.0
+        distance[np.hypot(self._x - goal_xy[0], self._y - goal_xy[1]) <= cfg.goal_radius] = 0.0
         n = costs.shape[0]
         while True:
             padded = np.pad(distance, 1, constant_values=np.inf)
@@ -170,7 +178,9 @@ class PlannerTeacher:
             depth = end_depth
         return self.cost_at(pose[0], pose[1]) + self.config.heading_weight * self._heading_error(pose)
 
-    def act(self, pose: tuple[float, float, float]) -> int:
-        """The first action of the best sequence from ``pose`` (x, y, yaw; REP 103)."""
-        scores = [self.score(pose, sequence) for sequence in self._sequences]
-        return self._sequences[int(np.argmin(scores))][0]
+    def act(self, pose: tuple[float, float, float], turn_only: bool = False) -> int:
+        """The first action of the best sequence from ``pose`` (x, y, yaw; REP 103); with
+        ``turn_only``, of the best that begins with a turn on the spot (a robot that is stuck)."""
+        sequences = self._turning_sequences if turn_only else self._sequences
+        scores = [self.score(pose, sequence) for sequence in sequences]
+        return sequences[int(np.argmin(scores))][0]

@@ -33,7 +33,8 @@ _PROTOCOL: Mapping[str, Any] = MappingProxyType(dict(
     epsilon_decay_episodes=25, torch_threads=1, validation_episodes=0, validation_from_part=1, augment_shift=0,
     step_cost=0.0, aux_weight=0.0, encoder="small", memory_size=0, sequence_length=8, burn_in=4, layout="",
     demo_episodes=0, demo_margin=0.8, demo_weight=1.0, demo_pretrain_steps=0, teacher="baseline",
-    teacher_labels=False, teacher_labels_in_view=False, teacher_mix=0.0, teacher_mix_episodes=0))
+    teacher_labels=False, teacher_labels_in_view=False, teacher_mix=0.0, teacher_mix_episodes=0,
+    teacher_escape=False))
 
 PRESETS: Mapping[str, Mapping[str, Any]] = MappingProxyType({
     # The paper's modified DQN: vanilla max target, MSE, one frame, no clipping. lr 2.5e-4 with

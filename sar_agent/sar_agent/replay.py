@@ -69,6 +69,7 @@ class SequenceBatch(NamedTuple):
     next_observations: torch.Tensor
     discounts: torch.Tensor
     valid: torch.Tensor
+    teacher_actions: torch.Tensor | None = None  # N,T int64, the teacher's label (-1: none); None without labels
 
 
 @dataclass(frozen=True)
@@ -197,7 +198,9 @@ class ReplayBuffer:
             before = self.previous[steps[:, k + 1] % self.capacity]
             valid[:, k] = valid[:, k + 1] & (before >= oldest)
             steps[:, k] = np.where(valid[:, k], before, steps[:, k + 1])
-        return SequenceBatch(**self._transitions_at(steps % self.capacity), valid=torch.from_numpy(valid))
+        slots = steps % self.capacity
+        return SequenceBatch(**self._transitions_at(slots), valid=torch.from_numpy(valid),
+                             teacher_actions=torch.from_numpy(self.teacher_actions[slots]) if self.labels else None)
 
     def live_start_total(self) -> int:
         """Global index of the oldest transition still in the ring (the demonstrations before it stay)."""

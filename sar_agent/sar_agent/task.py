@@ -19,6 +19,10 @@ class Action:
     name: str
     wheels: WheelSpeeds  # rad/s, held for one control period
 
+    @property
+    def turns_on_the_spot(self) -> bool:
+        return self.wheels.left == -self.wheels.right != 0.0
+
 
 # The paper does not list its actions; five wheel-speed pairs cover driving, arcs and turning on the
 # spot. Over a 0.5 s control period: forward 6.3 cm; an arc 4.7 cm while turning 35 deg; a turn on

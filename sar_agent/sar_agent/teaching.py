@@ -2,9 +2,11 @@
 
 - ``mode baseline``: the camera-only controller drives every episode (sar_agent.baseline).
 - Training with ``demo_episodes``: the teacher (``DQNConfig.teacher``) drives the first episodes.
-- Training with ``teacher_labels`` / ``teacher_mix``: the planner (sar_agent.planner) labels every
-  step with its own action (with ``teacher_labels_in_view``, only the steps whose frame shows the
-  victim), and takes the step itself with the chance ``teacher_mix`` at that episode.
+- Training with ``teacher_labels`` / ``teacher_mix``: the map teacher (the planner, sar_agent.planner,
+  or the search teacher, sar_agent.search_teacher) labels every step with its own action (with
+  ``teacher_labels_in_view``, only the steps whose frame shows the victim), and takes the step
+  itself with the chance ``teacher_mix`` at that episode; with ``teacher_escape``, where the robot
+  did not move over its last step, its action is a turn on the spot.
 
 The planner rebuilds the episode's arena from (arena seed, index, layout) with the default
 ``ArenaConfig``, as the simulator builds it; the victim's position the env reports checks that the
@@ -18,8 +20,10 @@ import math
 import numpy as np
 
 from sar_agent.baseline import VictimSeeker, victim_in_view
-from sar_agent.dqn import BASELINE_TEACHER, PLANNER_TEACHER, DQNConfig
+from sar_agent.dqn import BASELINE_TEACHER, MAP_TEACHERS, SEARCH_TEACHER, DQNConfig
 from sar_agent.planner import PlannerTeacher
+from sar_agent.search_teacher import SearchTeacher
+from sar_agent.task import stalled
 from sar_sim.arena import generate_arena
 from sar_sim.config import ArenaConfig
 
@@ -45,11 +49,14 @@ class Teachers:
         self.cfg = cfg
         demonstrating = training and cfg.demo_episodes > 0
         self.baseline_drives = baseline_mode or (demonstrating and cfg.teacher == BASELINE_TEACHER)
-        self.planner_needed = training and cfg.teacher == PLANNER_TEACHER and (
+        self.planner_needed = training and cfg.teacher in MAP_TEACHERS and (
             demonstrating or cfg.teacher_labels or cfg.teacher_mix > 0)
         self._seekers = [VictimSeeker() for _ in range(robots)] if self.baseline_drives else []
-        self._planners = [PlannerTeacher() for _ in range(robots)] if self.planner_needed else []
+        map_teacher = SearchTeacher if cfg.teacher == SEARCH_TEACHER else PlannerTeacher
+        self._planners: list[PlannerTeacher | SearchTeacher] = (
+            [map_teacher() for _ in range(robots)] if self.planner_needed else [])
         self._arena_config = arena_config or ArenaConfig()
+        self._last_poses: list[tuple[float, float, float] | None] = [None] * robots  # teacher_escape
 
     def begin(self, robot: int, training: bool, demonstration: bool, arena: tuple[int, int, str],
               victim_xy: tuple[float, float] | None) -> None:
@@ -64,15 +71,23 @@ class Teachers:
                     f"the planner teacher's arena {arena} has its victim at {layout.victim_xy}, the simulator reports "
                     f"{victim_xy}: the simulator builds other arenas (its arena parameters differ from the defaults)")
             self._planners[robot].reset(layout)
+            self._last_poses[robot] = None
 
     def seeker_action(self, robot: int, frame: np.ndarray) -> int:
         return self._seekers[robot].act(frame)
 
-    def planner_label(self, robot: int, training: bool, pose: tuple[float, float, float] | None) -> int:
-        """The planner's action at ``pose`` for a training step (-1: no planner, or no pose)."""
+    def planner_label(self, robot: int, training: bool, pose: tuple[float, float, float] | None,
+                      frame: np.ndarray) -> int:
+        """The map teacher's action at ``pose`` (the search teacher also looks at ``frame``, the
+        latest camera frame) for a training step (-1: no map teacher, or no pose)."""
         if not (self._planners and training) or pose is None:
             return -1
-        return self._planners[robot].act(pose)
+        last, self._last_poses[robot] = self._last_poses[robot], pose
+        stuck = self.cfg.teacher_escape and last is not None and stalled(last, pose)
+        teacher = self._planners[robot]
+        if isinstance(teacher, SearchTeacher):
+            return teacher.act(pose, frame, stuck)
+        return teacher.act(pose, stuck)
 
     def stored_label(self, planner_action: int, frame: np.ndarray) -> int:
         """The label replay keeps for a step: the planner's action, or -1 where teacher_labels_in_view

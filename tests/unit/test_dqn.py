@@ -688,7 +688,7 @@ def fixed_sequences(count: int, steps: int, shape: tuple[int, int, int], num_act
 
 
 def test_the_experiments_registry_has_a_recurrent_learner() -> None:
-    assert RECURRENT_NAMES == ("strong_recurrent",)
+    assert "strong_recurrent" in RECURRENT_NAMES and "deploy_search_recurrent" in RECURRENT_NAMES
 
 
 def test_unroll_equals_stepping_with_the_state_reset_where_asked() -> None:
@@ -908,6 +908,39 @@ def test_labels_go_with_their_step_through_n_step_returns_and_resume(tmp_path: P
     assert [step.teacher_action for step in resumed.pending] == [0, 1]
     with pytest.raises(ValueError, match="teacher_action 7"):
         learner.observe(image(1), 0, 0.0, image(2), False, False, teacher_action=7)
+
+
+def test_a_recurrent_learner_adds_the_margin_loss_of_the_labelled_steps_it_learns_from() -> None:
+    teacher = dict(teacher="search", teacher_labels=True, demo_weight=0.5, demo_margin=0.3)
+    learner = DQNLearner(recurrent_config(**teacher))
+    plain = DQNLearner(recurrent_config())  # the same weights, without labels
+    cfg = learner.cfg
+    steps = cfg.burn_in + cfg.sequence_length
+    batch = fixed_sequences(cfg.batch_size, steps, cfg.observation_shape)
+    labels = torch.from_numpy(np.random.default_rng(2).integers(-1, 5, (cfg.batch_size, steps)))
+    learned = slice(cfg.burn_in, None)  # burn-in steps and padding teach nothing
+    with torch.no_grad():
+        resets = torch.cat([torch.ones_like(batch.valid[:, :1]), ~batch.valid[:, :-1]], dim=1)
+        _, warm = learner.online.unroll(batch.observations[:, :cfg.burn_in], resets[:, :cfg.burn_in])
+        q_values, _ = learner.online.unroll(batch.observations[:, learned], resets[:, learned], warm[:, -1])
+        kept = labels[:, learned].flatten()
+        margin = large_margin_loss(q_values.flatten(0, 1), kept.clamp(min=0),
+                                   (kept >= 0) & batch.valid[:, learned].flatten(), 0.3)
+    assert float(margin) > 0
+    labelled = batch._replace(teacher_actions=labels)
+    assert learner.train_step(labelled) == pytest.approx(plain.train_step(batch) + 0.5 * float(margin), rel=1e-5)
+
+
+def test_a_recurrent_learner_samples_its_labels_with_their_sequences() -> None:
+    learner = DQNLearner(recurrent_config(buffer_size=200, n_step=1, teacher="search", teacher_labels=True))
+    shape = learner.cfg.observation_shape
+    for step in range(10):
+        learner.observe(image(step, shape), 0, 1.0, image(step + 1, shape), False, step == 9,
+                        teacher_action=step % 5)
+    batch = learner.replay.sample_sequences(16, 4)
+    assert batch.teacher_actions is not None
+    firsts = batch.observations[..., 0, 0, 0].long()
+    assert torch.equal(batch.teacher_actions[batch.valid], firsts[batch.valid] % 5)  # each label with its step
 
 
 def test_without_teacher_labels_a_label_is_not_kept() -> None:

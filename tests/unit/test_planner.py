@@ -18,6 +18,7 @@ from sar_sim.arena import ArenaLayout, Obstacle, generate_arena
 from sar_sim.config import ArenaConfig
 
 FORWARD, FORWARD_LEFT, FORWARD_RIGHT, TURN_LEFT, TURN_RIGHT = range(len(ACTIONS))
+FRAME = np.zeros((39, 52, 3), dtype=np.uint8)  # a camera frame without the victim
 
 
 def open_arena(victim: tuple[float, float], obstacles: tuple[Obstacle, ...] = ()) -> ArenaLayout:
@@ -113,7 +114,6 @@ def test_teacher_mix_falls_to_zero() -> None:
                                      {"teacher": "planner", "teacher_mix": 0.5},
                                      {"teacher": "planner", "teacher_mix_episodes": 10},
                                      {"teacher": "planner", "teacher_mix": 1.5, "teacher_mix_episodes": 10},
-                                     {"teacher": "planner", "teacher_labels": True, "memory_size": 8},
                                      {"teacher": "planner", "teacher_labels_in_view": True}])
 def test_config_refuses_teachers_it_cannot_have(changes: dict) -> None:
     with pytest.raises(ValueError):
@@ -125,9 +125,9 @@ def test_teachers_refuse_an_arena_the_simulator_did_not_build() -> None:
     teachers = Teachers(1, baseline_mode=False, training=True, cfg=cfg)
     layout = generate_arena(ArenaConfig(), 3, 4, "anywhere")
     teachers.begin(0, True, False, (3, 4, "anywhere"), layout.victim_xy)
-    assert teachers.planner_label(0, True, (*layout.agent_xy, layout.agent_yaw)) in range(len(ACTIONS))
-    assert teachers.planner_label(0, False, (*layout.agent_xy, layout.agent_yaw)) == -1  # not in validation
-    assert teachers.planner_label(0, True, None) == -1  # no pose, no label
+    assert teachers.planner_label(0, True, (*layout.agent_xy, layout.agent_yaw), FRAME) in range(len(ACTIONS))
+    assert teachers.planner_label(0, False, (*layout.agent_xy, layout.agent_yaw), FRAME) == -1  # not in validation
+    assert teachers.planner_label(0, True, None, FRAME) == -1  # no pose, no label
     with pytest.raises(ArenaMismatch, match="other arenas"):
         teachers.begin(0, True, False, (3, 4, "paper"), layout.victim_xy)
 
@@ -167,3 +167,37 @@ def test_nothing_is_built_that_the_run_does_not_use() -> None:
     assert Teachers(2, baseline_mode=True, training=False, cfg=make_config("paper")).baseline_drives
     demos = Teachers(1, False, True, make_config("paper", demo_episodes=2, teacher="planner"))
     assert demos.planner_needed and not demos.baseline_drives
+
+
+def test_only_the_two_turns_turn_on_the_spot() -> None:
+    assert [action.name for action in ACTIONS if action.turns_on_the_spot] == ["turn_left", "turn_right"]
+
+
+def test_a_stuck_robot_is_told_to_turn_on_the_spot() -> None:
+    teacher = PlannerTeacher()
+    teacher.reset(open_arena((-0.6, 0.0)))
+    assert teacher.act((0.4, 0.0, math.pi)) == FORWARD
+    assert teacher.act((0.4, 0.0, math.pi), turn_only=True) in (TURN_LEFT, TURN_RIGHT)
+
+
+@pytest.mark.parametrize("teacher", ["planner", "search"])
+def test_with_teacher_escape_a_step_that_did_not_move_the_robot_is_labelled_a_turn(teacher: str) -> None:
+    layout = generate_arena(ArenaConfig(), 3, 4, "anywhere")
+    pose = (*layout.agent_xy, layout.agent_yaw)
+    moved = (pose[0] + 0.03, pose[1], pose[2])
+    labels = {}
+    for escape in (False, True):
+        cfg = make_config("paper", teacher=teacher, teacher_labels=True, teacher_escape=escape)
+        teachers = Teachers(1, baseline_mode=False, training=True, cfg=cfg)
+        teachers.begin(0, True, False, (3, 4, "anywhere"), layout.victim_xy)
+        labels[escape] = [teachers.planner_label(0, True, p, FRAME) for p in (pose, moved, moved, moved)]
+        teachers.begin(0, True, False, (3, 4, "anywhere"), layout.victim_xy)  # a new episode forgets the last pose
+        labels[escape].append(teachers.planner_label(0, True, moved, FRAME))
+    assert labels[True][:2] == labels[False][:2]  # the robot moved (or its episode just began)
+    assert all(ACTIONS[label].turns_on_the_spot for label in labels[True][2:4])  # it did not move
+    assert labels[True][4] == labels[False][4]
+
+
+def test_teacher_escape_needs_labels_or_mixing() -> None:
+    with pytest.raises(ValueError, match="teacher_escape"):
+        make_config("paper", teacher="planner", teacher_escape=True)

@@ -17,8 +17,10 @@ and ``state_dict()``/``load_state_dict()`` resume bit-identically.
 from .config import (
     BASELINE_TEACHER,
     ENCODERS,
+    MAP_TEACHERS,
     MIN_IMAGE_SIDE,
     PLANNER_TEACHER,
+    SEARCH_TEACHER,
     TD_LOSSES,
     TEACHERS,
     DQNConfig,
@@ -35,7 +37,8 @@ from .returns import NStepReturns, PendingStep
 from .update_stats import UpdateMeans, UpdateMeter
 
 __all__ = [
-    "BASELINE_TEACHER", "ENCODERS", "MIN_IMAGE_SIDE", "PLANNER_TEACHER", "STATE_FORMAT_VERSION", "TD_LOSSES",
+    "BASELINE_TEACHER", "ENCODERS", "MAP_TEACHERS", "MIN_IMAGE_SIDE", "PLANNER_TEACHER", "SEARCH_TEACHER",
+    "STATE_FORMAT_VERSION", "TD_LOSSES",
     "TEACHERS", "BackgroundUpdate", "DQNConfig", "DQNLearner", "NStepReturns", "PendingStep", "QNetwork",
     "UpdateMeans", "UpdateMeter", "auxiliary_loss", "config_from_fields", "copy_weights", "describe_network",
     "epsilon_at", "large_margin_loss", "random_shift", "saved_config", "td_targets",

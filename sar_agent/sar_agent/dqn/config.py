@@ -22,9 +22,11 @@ MIN_IMAGE_SIDE = 17
 TD_LOSSES: Mapping[str, Callable[..., torch.Tensor]] = MappingProxyType({"huber": F.smooth_l1_loss, "mse": F.mse_loss})
 # The encoders QNetwork can take, and the smallest image side each one's valid convolutions allow.
 ENCODERS: Mapping[str, int] = MappingProxyType({"small": MIN_IMAGE_SIDE, "nature": 36})
-# Who may teach (DQNConfig.teacher): the camera-only controller, or the planner over the true map.
-BASELINE_TEACHER, PLANNER_TEACHER = "baseline", "planner"
-TEACHERS = (BASELINE_TEACHER, PLANNER_TEACHER)
+# Who may teach (DQNConfig.teacher): the camera-only controller, the planner over the true map, or
+# the search teacher (the true map, but the victim only once in sight).
+BASELINE_TEACHER, PLANNER_TEACHER, SEARCH_TEACHER = "baseline", "planner", "search"
+TEACHERS = (BASELINE_TEACHER, PLANNER_TEACHER, SEARCH_TEACHER)
+MAP_TEACHERS = (PLANNER_TEACHER, SEARCH_TEACHER)  # those that read the true map: they label and mix
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -146,10 +148,12 @@ class DQNConfig:
     # that imitates the controller instead of from random weights. The target net is copied every
     # target_update_interval // train_frequency of them, the ratio of updates to copies of training.
     demo_pretrain_steps: int = 0
-    # Who teaches: ``baseline`` (the camera-only controller, sar_agent.baseline) or ``planner`` (a
+    # Who teaches: ``baseline`` (the camera-only controller, sar_agent.baseline), ``planner`` (a
     # shortest-path planner over the true map, sar_agent.planner: it reads the arena, the robot's
-    # pose and the victim's, so it can teach in simulation only). It drives the demo_episodes and,
-    # the planner only, labels and mixes below.
+    # pose and the victim's, so it can teach in simulation only) or ``search`` (the same planner,
+    # told the victim's position only once it is in sight, searching until then:
+    # sar_agent.search_teacher). It drives the demo_episodes and, the map teachers only, labels and
+    # mixes below.
     teacher: str = "baseline"
     # DAgger (Ross et al. 2011) inside DQN: the planner labels every training step with the action it
     # would take from the robot's pose there, and the large margin loss (demo_margin, demo_weight)
@@ -167,6 +171,11 @@ class DQNConfig:
     # so early episodes reach the victim and replay holds the way there from the start.
     teacher_mix: float = 0.0
     teacher_mix_episodes: int = 0
+    # Where the robot did not move over its last step (task.stalled), the map teacher's label is a
+    # turn on the spot (the better of the two by its rollout). Why: pressed against a box, the
+    # planner's ideal kinematics see an arc make progress that the wheels cannot, so its label kept
+    # a stuck student pushing; half the greedy failures of `deploy` end that way (docs/results.md).
+    teacher_escape: bool = False
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -324,9 +333,12 @@ def _check_teaching(cfg: DQNConfig, check: Check) -> None:
           f"teacher_mix_episodes must be an int >= 0, got {cfg.teacher_mix_episodes!r}")
     check((cfg.teacher_mix > 0) == (cfg.teacher_mix_episodes > 0),
           "teacher_mix and teacher_mix_episodes must be both 0 or both > 0")
+    check(isinstance(cfg.teacher_escape, bool), f"teacher_escape must be a bool, got {cfg.teacher_escape!r}")
+    check(not cfg.teacher_escape or cfg.teacher_labels or cfg.teacher_mix > 0,
+          "teacher_escape needs teacher_labels or teacher_mix (it changes the map teacher's labels)")
     if cfg.teacher_labels or cfg.teacher_mix:
-        check(cfg.teacher == PLANNER_TEACHER, "teacher_labels and teacher_mix need teacher 'planner' (the baseline "
-              "acts on its own episode's frames, so it cannot label another policy's steps)")
+        check(cfg.teacher in MAP_TEACHERS, "teacher_labels and teacher_mix need teacher 'planner' or 'search' (the "
+              "baseline acts on its own episode's frames, so it cannot label another policy's steps)")
 
 
 def _check_recurrent(cfg: DQNConfig, check: Check) -> None:
@@ -336,7 +348,6 @@ def _check_recurrent(cfg: DQNConfig, check: Check) -> None:
         check(cfg.augment_shift == 0, "augment_shift must be 0 with memory_size > 0 (no shifts of sequences)")
         check(cfg.demo_episodes == 0,
               "demo_episodes must be 0 with memory_size > 0 (sequences do not skip the demonstrations' slots)")
-        check(not cfg.teacher_labels, "teacher_labels must be false with memory_size > 0 (no labels in sequences)")
 
 
 def saved_config(saved: dict[str, Any]) -> DQNConfig:

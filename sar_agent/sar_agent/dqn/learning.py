@@ -200,8 +200,9 @@ class LearningMixin:
         return losses
 
     def _sequence_loss(self, batch: SequenceBatch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """The TD loss of a recurrent net over the last sequence_length steps of each sequence (twice:
-        it is the whole loss), and the mean max-Q over those steps.
+        """The loss of a recurrent net over the last sequence_length steps of each sequence (the TD
+        loss, plus the large-margin loss over the teacher's labels with teacher_labels), the TD loss,
+        and the mean max-Q over those steps.
 
         Both nets unroll from a zero state at each sequence's first valid step; the first burn_in
         steps only warm the online state up (no gradient, no loss: R2D2's burn-in). The bootstrap
@@ -232,6 +233,12 @@ class LearningMixin:
         mask = valid[:, learned].flatten().float()
         loss = (errors * mask).sum() / mask.sum()  # every sequence's last step is valid: never 0/0
         max_q = (q_values.detach().flatten(0, 1).max(dim=1).values * mask).sum() / mask.sum()
+        if self.cfg.teacher_labels and batch.teacher_actions is not None:  # DAgger's labels, as _large_margin_term
+            labels = batch.teacher_actions[:, learned].flatten()
+            labelled = (labels >= 0) & valid[:, learned].flatten()
+            supervised = self.cfg.demo_weight * large_margin_loss(q_values.flatten(0, 1), labels.clamp(min=0),
+                                                                  labelled, self.cfg.demo_margin)
+            return loss + supervised, loss, max_q
         return loss, loss, max_q
 
     def _optimize(self, loss: torch.Tensor, td_loss: torch.Tensor, max_q: torch.Tensor) -> float:

@@ -50,3 +50,4 @@ learner:
   teacher_labels_in_view: true
   teacher_mix: 0.5
   teacher_mix_episodes: 300
+  teacher_escape: false

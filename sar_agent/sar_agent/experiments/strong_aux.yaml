@@ -50,3 +50,4 @@ learner:
   teacher_labels_in_view: false
   teacher_mix: 0.0
   teacher_mix_episodes: 0
+  teacher_escape: false

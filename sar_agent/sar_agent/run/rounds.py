@@ -151,7 +151,8 @@ class RoundCollector:
         acted alone. The planner labels every training step it can (teacher_labels)."""
         learned = []
         for run in runs:
-            run.teacher_action = self.teachers.planner_label(run.robot, run.mode == TRAIN, run.pose)
+            run.teacher_action = self.teachers.planner_label(run.robot, run.mode == TRAIN, run.pose,
+                                                             run.frames.latest())
             if run.mode == BASELINE or (run.demonstration and self.teachers.baseline_drives):
                 run.action, run.q_values = self.teachers.seeker_action(run.robot, run.frames.latest()), []
             elif run.teacher_action >= 0 and (run.demonstration
