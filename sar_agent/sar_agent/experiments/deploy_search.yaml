@@ -1,7 +1,7 @@
 # Experiment deploy_search. Reproduce: launch_scripts/paper_protocol.sh deploy_search runs/deploy_search
 tested: 'deploy taught by the search teacher instead of the planner: the true map of boxes, but the victim only once it is in sight (field of view, 1.5 m, no box on the line, or the frame detector), a look around at the start and a frontier search over the floor not yet seen until then'
 outcome: 'a draw with deploy: three seeds greedy through ROS, validation means 70.0 % paper, 68.3 % swapped, 73.3 % anywhere, 68.3 % grey_walls (deploy: 70.0, 63.3, 69.2, 67.5 %), test means 65.8, 73.3, 74.2, 59.2 % (deploy: 72.5, 62.5, 75.8, 64.2 %); seed spreads 10-20 points; training 98.5-98.8 % successful'
-measured: '2026-12-20, bf89fbb plus this change'
+measured: '2026-12-20, d1a09b2'
 parent: deploy
 changes:
   teacher: search

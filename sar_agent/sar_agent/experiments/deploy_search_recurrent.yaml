@@ -1,7 +1,7 @@
 # Experiment deploy_search_recurrent. Reproduce: launch_scripts/paper_protocol.sh deploy_search_recurrent runs/deploy_search_recurrent
 tested: 'deploy_search with a recurrent Q-network (a 128-unit GRU between the encoder and the heads, R2D2 burn-in; 4 sequences of 8 steps after 4 burn-in steps), the search teacher labels on every learned step of a sequence: a student with a memory of where it has looked'
 outcome: 'stopped, not evaluated: seed 0 through ROS to episode 289 of 400, its training success fell part by part once the teacher took fewer steps (parts 4-6: 96 %, 92 %, 82 %; 216, 330, 492 steps on average) where deploy_search held 100 % (124-241 steps); seeds 1 and 2 stopped at episodes 160 and 158 for the cores; inconclusive, resumable'
-measured: '2026-12-20, bf89fbb plus this change'
+measured: '2026-12-20, d1a09b2'
 parent: deploy_search
 changes:
   batch_size: 4
