@@ -52,9 +52,10 @@ class Teachers:
         self.planner_needed = training and cfg.teacher in MAP_TEACHERS and (
             demonstrating or cfg.teacher_labels or cfg.teacher_mix > 0)
         self._seekers = [VictimSeeker() for _ in range(robots)] if self.baseline_drives else []
-        map_teacher = SearchTeacher if cfg.teacher == SEARCH_TEACHER else PlannerTeacher
-        self._planners: list[PlannerTeacher | SearchTeacher] = (
-            [map_teacher() for _ in range(robots)] if self.planner_needed else [])
+        self._planners: list[PlannerTeacher | SearchTeacher] = []
+        if self.planner_needed:
+            map_teacher = SearchTeacher if cfg.teacher == SEARCH_TEACHER else PlannerTeacher
+            self._planners = [map_teacher() for _ in range(robots)]
         self._arena_config = arena_config or ArenaConfig()
         self._last_poses: list[tuple[float, float, float] | None] = [None] * robots  # teacher_escape
 

@@ -1,7 +1,7 @@
 # Experiment deploy_escape. Reproduce: launch_scripts/paper_protocol.sh deploy_escape runs/deploy_escape
 tested: 'deploy with teacher_escape: where the robot did not move over its last step, the planner labels (and, on its share of the steps, takes) a turn on the spot; pressed against a box the planner had labelled an arc its kinematics saw make progress, and half the greedy failures of deploy were a robot pushing against a box'
-outcome: 'being measured'
-measured: '2026-12-20, not yet'
+outcome: 'worse than deploy: three seeds greedy through ROS, validation means 68.3 % paper, 42.5 % swapped, 65.8 % anywhere (deploy: 70.0, 63.3, 69.2 %), grey_walls 80.0 % over two seeds (deploy: 67.5 %); test split not run; training 97.8-99.5 % successful'
+measured: '2026-12-20, d1a09b2'
 parent: deploy
 changes:
   teacher_escape: true
