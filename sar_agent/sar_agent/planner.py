@@ -99,6 +99,10 @@ class PlannerTeacher:
         self._costs = self._cell_costs(self.depth)
         self.aim(layout.victim_xy if goal_xy is None else goal_xy)
 
+    def share_map(self, other: PlannerTeacher) -> None:
+        """The boxes of the arena ``other`` was reset on (read only, so shared); ``aim`` before acting."""
+        self.depth, self._costs = other.depth, other._costs
+
     def aim(self, goal_xy: tuple[float, float]) -> None:
         """The way to another goal in the same arena (one wavefront; the boxes are kept)."""
         self.cost_to_go = self._wavefront(self._costs, goal_xy)

@@ -78,7 +78,7 @@ class SearchTeacher:
 
     def reset(self, layout: ArenaLayout) -> None:
         self._to_victim.reset(layout)
-        self._to_waypoint.reset(layout)
+        self._to_waypoint.share_map(self._to_victim)  # aimed at each waypoint as it is chosen
         radius = self._to_victim.config.robot_radius
         self._free = np.array([self._to_victim.depth_at(x, y) < -self.config.free_margin for x, y in self._cells])
         self._box_depth = self._to_victim.depth - radius  # > 0: inside a box or wall itself

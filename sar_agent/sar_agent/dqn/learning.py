@@ -174,13 +174,17 @@ class LearningMixin:
         """demo_weight times DQfD's J_E over the planner's labels (teacher_labels), else over the
         demonstrations (demo_episodes); None when the batch has neither to learn from."""
         if self.cfg.teacher_labels and batch.teacher_actions is not None:  # None: a batch made by hand
-            labelled = batch.teacher_actions >= 0
-            return self.cfg.demo_weight * large_margin_loss(q_values, batch.teacher_actions.clamp(min=0),
-                                                            labelled, self.cfg.demo_margin)
+            return self._label_margin(q_values, batch.teacher_actions)
         if self.cfg.demo_episodes and batch.demonstration is not None:
             return self.cfg.demo_weight * large_margin_loss(q_values, batch.actions, batch.demonstration,
                                                             self.cfg.demo_margin)
         return None
+
+    def _label_margin(self, q_values: torch.Tensor, labels: torch.Tensor, valid: torch.Tensor | None = None
+                      ) -> torch.Tensor:
+        """demo_weight times J_E over the samples with a teacher's label (-1: none), of those ``valid``."""
+        labelled = labels >= 0 if valid is None else (labels >= 0) & valid
+        return self.cfg.demo_weight * large_margin_loss(q_values, labels.clamp(min=0), labelled, self.cfg.demo_margin)
 
     def pretrain(self) -> list[float]:
         """DQfD's pre-training: demo_pretrain_steps gradient steps on replay, the target net copied every
@@ -234,10 +238,8 @@ class LearningMixin:
         loss = (errors * mask).sum() / mask.sum()  # every sequence's last step is valid: never 0/0
         max_q = (q_values.detach().flatten(0, 1).max(dim=1).values * mask).sum() / mask.sum()
         if self.cfg.teacher_labels and batch.teacher_actions is not None:  # DAgger's labels, as _large_margin_term
-            labels = batch.teacher_actions[:, learned].flatten()
-            labelled = (labels >= 0) & valid[:, learned].flatten()
-            supervised = self.cfg.demo_weight * large_margin_loss(q_values.flatten(0, 1), labels.clamp(min=0),
-                                                                  labelled, self.cfg.demo_margin)
+            supervised = self._label_margin(q_values.flatten(0, 1), batch.teacher_actions[:, learned].flatten(),
+                                            valid[:, learned].flatten())
             return loss + supervised, loss, max_q
         return loss, loss, max_q
 
