@@ -19,8 +19,11 @@ $(VENV)/.requirements: requirements.txt
 	$(PY) -m pip install --quiet -r requirements.txt
 	touch $@
 
-# A real (non-editable) install, so data_files put the ament index markers under .venv/share.
+# A real (non-editable) install, so data_files put the ament index markers under .venv/share. Each
+# package's build/ goes first: setuptools copies into it without deleting, so a module removed from
+# the source would otherwise be installed again from there.
 $(VENV)/.installed: $(VENV)/.requirements $(SOURCES)
+	rm -rf $(addsuffix /build,$(PACKAGES))
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation --force-reinstall $(addprefix ./,$(PACKAGES))
 	touch $@
 

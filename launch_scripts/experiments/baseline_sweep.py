@@ -12,6 +12,10 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
 
 from sar_agent.baseline import BaselineConfig, VictimSeeker
 from sar_agent.envs import DirectEnv
@@ -31,14 +35,17 @@ def condition_options(name: str) -> tuple[str, str]:
     raise SystemExit(f"unknown condition {name!r}: one of {sorted(LAYOUTS)} or {sorted(SHIFTS)}")
 
 
-def run_episode(env: DirectEnv, seeker: VictimSeeker, seed: int, index: int, layout: str, shift: str,
+# A controller: the action for the latest frame and the env's info (the map teachers read its pose).
+Controller = Callable[[np.ndarray, dict[str, Any]], int]
+
+
+def run_episode(env: DirectEnv, act: Controller, seed: int, index: int, layout: str, shift: str,
                 max_steps: int) -> tuple[bool, int]:
-    """(success, steps) of one episode; a failure counts max_steps."""
-    obs, _ = env.reset(options={"arena_seed": seed, "arena_index": index, "max_steps": max_steps,
-                                "layout": layout, "shift": shift})
-    seeker.reset()
+    """(success, steps) of one episode driven by ``act`` (reset by the caller); a failure counts max_steps."""
+    obs, info = env.reset(options={"arena_seed": seed, "arena_index": index, "max_steps": max_steps,
+                                   "layout": layout, "shift": shift})
     for step in range(1, max_steps + 1):
-        obs, _, terminated, truncated, _ = env.step(seeker.act(obs))
+        obs, _, terminated, truncated, info = env.step(act(obs, info))
         if terminated:
             return True, step
         if truncated:
@@ -51,7 +58,10 @@ def evaluate(env: DirectEnv, config: BaselineConfig, name: str, seed: int, arena
     """(success rate, average steps, failed arena indices) of one condition."""
     layout, shift = condition_options(name)
     seeker = VictimSeeker(config)
-    results = [run_episode(env, seeker, seed, k, layout, shift, max_steps) for k in range(arenas)]
+    results = []
+    for k in range(arenas):
+        seeker.reset()
+        results.append(run_episode(env, lambda obs, _: seeker.act(obs), seed, k, layout, shift, max_steps))
     failed = [k for k, (ok, _) in enumerate(results) if not ok]
     return 1.0 - len(failed) / arenas, sum(steps for _, steps in results) / arenas, failed
 

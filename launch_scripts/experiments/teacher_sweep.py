@@ -15,6 +15,7 @@ import argparse
 import time
 
 from launch_scripts.experiments.baseline_sweep import VALIDATION_SEED, condition_options
+from launch_scripts.experiments.baseline_sweep import run_episode as drive
 from sar_agent.envs import DirectEnv
 from sar_agent.planner import PlannerTeacher
 from sar_agent.search_teacher import SearchTeacher
@@ -26,21 +27,11 @@ TEACHERS = ("planner", "search")
 
 def run_episode(env: DirectEnv, teacher: PlannerTeacher | SearchTeacher, seed: int, index: int, layout: str,
                 shift: str, max_steps: int) -> tuple[bool, int]:
-    """(success, steps) of one episode; a failure counts max_steps."""
-    obs, info = env.reset(options={"arena_seed": seed, "arena_index": index, "max_steps": max_steps,
-                                   "layout": layout, "shift": shift})
+    """(success, steps) of one episode the teacher drives; a failure counts max_steps."""
     teacher.reset(generate_arena(ArenaConfig(), seed, index, layout))
-    for step in range(1, max_steps + 1):
-        if isinstance(teacher, SearchTeacher):
-            action = teacher.act(info["pose"], obs)
-        else:
-            action = teacher.act(info["pose"])
-        obs, _, terminated, truncated, info = env.step(action)
-        if terminated:
-            return True, step
-        if truncated:
-            break
-    return False, max_steps
+    if isinstance(teacher, SearchTeacher):
+        return drive(env, lambda obs, info: teacher.act(info["pose"], obs), seed, index, layout, shift, max_steps)
+    return drive(env, lambda _, info: teacher.act(info["pose"]), seed, index, layout, shift, max_steps)
 
 
 def main() -> None:

@@ -58,6 +58,16 @@ def test_ament_index_finds_the_package_in_the_venv(index_lookup: dict, package: 
     assert PREFIX in module.parents and REPO / package not in module.parents, module
 
 
+@pytest.mark.parametrize("package", PACKAGES)
+def test_every_installed_module_has_its_source(index_lookup: dict, package: str) -> None:
+    """No module the source no longer has: a stale copy left in the package's build/ would be
+    installed again and shadow the change that removed it."""
+    installed = Path(index_lookup[package]["module"]).parent
+    stale = [str(module.relative_to(installed)) for module in installed.rglob("*.py")
+             if not (REPO / package / package / module.relative_to(installed)).is_file()]
+    assert not stale, f"installed but not in {package}/{package}/: {stale}"
+
+
 def test_sim_share_files_are_installed() -> None:
     share = PREFIX / "share" / "sar_sim"
     for installed, source in ((share / "config" / "sim.yaml", REPO / "sar_sim" / "config" / "sim.yaml"),
