@@ -4,8 +4,12 @@ Three 6-episode `strong` runs on DirectEnv (short episodes, learning from the 20
 two robots stepping together, and one robot stopped after 3 episodes and resumed from its files.
 Each one's episodes.csv (but for the wall-clock columns) and a hash of its final online weights
 must equal the committed snapshot, with the learner's updates in the agent's thread and in a
-process of their own (``learner_process``: the same schedule, so the same runs). A deliberate
-change of behaviour rewrites it:
+process of their own (``learner_process``: the same schedule, so the same runs). On one machine the
+runs are the same bit for bit, and the tests say so: the learner process, a second robot's run and
+a resumed run are compared exactly with the thread's run made in the same session. Against the
+snapshot, made on another machine perhaps, the float columns and the weights' sums are compared to
+a relative 1e-5: another CPU's torch kernels change a loss in its eighth digit, not an episode.
+A deliberate change of behaviour rewrites it:
 ``PYTHONPATH=tests:sar_msgs_py:sar_sim:sar_agent .venv/bin/python tests/unit/test_behaviour_pin.py``.
 """
 
@@ -14,6 +18,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import math
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -27,6 +32,8 @@ from configs import config_named
 
 SNAPSHOT = Path(__file__).resolve().parent / "snapshots" / "behaviour.json"
 CLOCK_COLUMNS = {"steps_per_second", "wall_time"}
+FLOAT_COLUMNS = {"episode_return", "epsilon", "loss", "final_distance"}
+PIN_TOLERANCE = 1e-5  # relative: a few float32 ulps of another CPU, far below any change of an episode
 EPISODES, STOP_AFTER = 6, 3
 
 
@@ -55,10 +62,35 @@ def fingerprint(output_dir: Path, runner: Runner) -> dict[str, Any]:
     with (output_dir / "episodes.csv").open() as handle:
         rows = [{k: v for k, v in row.items() if k not in CLOCK_COLUMNS} for row in csv.DictReader(handle)]
     weights = hashlib.sha256()
+    sums = {}
     for name, tensor in sorted(runner.learner.online.state_dict().items()):
         weights.update(name.encode())
         weights.update(tensor.detach().contiguous().numpy().tobytes())
-    return {"episodes": rows, "online_sha256": weights.hexdigest()}
+        sums[name] = float(tensor.detach().double().abs().sum())
+    return {"episodes": rows, "online_sha256": weights.hexdigest(), "online_abs_sums": sums}
+
+
+def _close(a: str, b: str) -> bool:
+    if a == b:
+        return True
+    try:
+        return math.isclose(float(a), float(b), rel_tol=PIN_TOLERANCE, abs_tol=1e-9)
+    except ValueError:
+        return False
+
+
+def assert_matches_pin(got: dict[str, Any], pinned: dict[str, Any]) -> None:
+    """The same episodes (every column but the floats exactly, those to PIN_TOLERANCE) and weights
+    whose per-tensor sums agree to PIN_TOLERANCE."""
+    assert len(got["episodes"]) == len(pinned["episodes"])
+    for row, pinned_row in zip(got["episodes"], pinned["episodes"]):
+        assert row.keys() == pinned_row.keys()
+        for column, value in row.items():
+            close = _close(value, pinned_row[column]) if column in FLOAT_COLUMNS else value == pinned_row[column]
+            assert close, f"episode {row['episode']}, {column}: {value} against the pinned {pinned_row[column]}"
+    assert got["online_abs_sums"].keys() == pinned["online_abs_sums"].keys()
+    for name, total in got["online_abs_sums"].items():
+        assert math.isclose(total, pinned["online_abs_sums"][name], rel_tol=PIN_TOLERANCE), name
 
 
 def run_named(name: str, output_dir: Path, learner_process: bool = False) -> dict[str, Any]:
@@ -73,13 +105,26 @@ def run_named(name: str, output_dir: Path, learner_process: bool = False) -> dic
 NAMES = ("one_robot", "two_robots", "stopped_and_resumed")
 
 
+@pytest.fixture(scope="module")
+def thread_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
+    """This machine's one-robot and two-robot runs with the update thread, made once per session."""
+    return {name: run_named(name, tmp_path_factory.mktemp(name)) for name in ("one_robot", "two_robots")}
+
+
+@pytest.mark.parametrize("name", ("one_robot", "two_robots"))
+def test_a_run_is_what_it_was(name: str, thread_runs: dict[str, dict[str, Any]]) -> None:
+    assert_matches_pin(thread_runs[name], json.loads(SNAPSHOT.read_text())[name])
+
+
 @pytest.mark.parametrize("learner_process", [False, True], ids=["thread", "learner_process"])
 @pytest.mark.parametrize("name", NAMES)
-def test_a_run_is_what_it_was(name: str, learner_process: bool, tmp_path: Path) -> None:
-    expected = json.loads(SNAPSHOT.read_text())[name]
-    got = run_named(name, tmp_path, learner_process)
-    assert got["episodes"] == expected["episodes"]
-    assert got["online_sha256"] == expected["online_sha256"]
+def test_a_run_is_the_threads_run_bit_for_bit(name: str, learner_process: bool, tmp_path: Path,
+                                              thread_runs: dict[str, dict[str, Any]]) -> None:
+    """The learner process and a stopped and resumed run change nothing, on this machine, to the bit."""
+    if name in thread_runs and not learner_process:
+        pytest.skip("the reference itself")
+    reference = thread_runs["two_robots" if name == "two_robots" else "one_robot"]
+    assert run_named(name, tmp_path, learner_process) == reference
 
 
 def test_resuming_changes_nothing() -> None:
