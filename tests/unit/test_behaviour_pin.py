@@ -116,13 +116,15 @@ def test_a_run_is_what_it_was(name: str, thread_runs: dict[str, dict[str, Any]])
     assert_matches_pin(thread_runs[name], json.loads(SNAPSHOT.read_text())[name])
 
 
-@pytest.mark.parametrize("learner_process", [False, True], ids=["thread", "learner_process"])
-@pytest.mark.parametrize("name", NAMES)
+# (run, learner_process) against the thread's run of the same robots: all but the references themselves.
+VARIANTS = (("one_robot", True), ("two_robots", True), ("stopped_and_resumed", False), ("stopped_and_resumed", True))
+
+
+@pytest.mark.parametrize(("name", "learner_process"), VARIANTS,
+                         ids=[f"{name}-{'learner_process' if process else 'thread'}" for name, process in VARIANTS])
 def test_a_run_is_the_threads_run_bit_for_bit(name: str, learner_process: bool, tmp_path: Path,
                                               thread_runs: dict[str, dict[str, Any]]) -> None:
     """The learner process and a stopped and resumed run change nothing, on this machine, to the bit."""
-    if name in thread_runs and not learner_process:
-        pytest.skip("the reference itself")
     reference = thread_runs["two_robots" if name == "two_robots" else "one_robot"]
     assert run_named(name, tmp_path, learner_process) == reference
 
