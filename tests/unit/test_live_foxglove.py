@@ -76,7 +76,9 @@ def test_a_client_that_never_reads_does_not_hold_up_logging_nor_the_next_viewer(
     async def scenario() -> tuple[float, int]:
         stalled = await fc.connect(sink.port, max_queue=1)  # stops reading at once: TCP backs up
         _, channels = await fc.advertised_channels(stalled, 10, 5.0)
-        await fc.subscribe(stalled, channels)
+        # The camera only: subscribed to the episode channel too, it would make wants(0, EPISODE) true
+        # before the viewer's own subscription is in, and the episode could be logged before it is.
+        await fc.subscribe(stalled, {c.id: c for c in channels.values() if c.topic == topic(0, "camera")})
         await wait_until(lambda: sink.wants(0, "camera"))
         started = time.perf_counter()
         for _ in range(400):  # 370 MB of frames into one client that reads none of them
