@@ -79,9 +79,10 @@ def _close(a: str, b: str) -> bool:
         return False
 
 
-def assert_matches_pin(got: dict[str, Any], pinned: dict[str, Any]) -> None:
-    """The same episodes (every column but the floats exactly, those to PIN_TOLERANCE) and weights
-    whose per-tensor sums agree to PIN_TOLERANCE."""
+def assert_matches_pin(got: dict[str, Any], name: str) -> None:
+    """The snapshot's run ``name``: the same episodes (every column but the floats exactly, those to
+    PIN_TOLERANCE) and weights whose per-tensor sums agree to PIN_TOLERANCE."""
+    pinned = json.loads(SNAPSHOT.read_text())[name]
     assert len(got["episodes"]) == len(pinned["episodes"])
     for row, pinned_row in zip(got["episodes"], pinned["episodes"]):
         assert row.keys() == pinned_row.keys()
@@ -113,7 +114,7 @@ def thread_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str,
 
 @pytest.mark.parametrize("name", ("one_robot", "two_robots"))
 def test_a_run_is_what_it_was(name: str, thread_runs: dict[str, dict[str, Any]]) -> None:
-    assert_matches_pin(thread_runs[name], json.loads(SNAPSHOT.read_text())[name])
+    assert_matches_pin(thread_runs[name], name)
 
 
 # (run, learner_process) against the thread's run of the same robots: all but the references themselves.

@@ -6,7 +6,6 @@ not, one robot or two) is pinned in test_behaviour_pin.py.
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 from pathlib import Path
@@ -14,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from test_behaviour_pin import EPISODES, SNAPSHOT, assert_matches_pin, dqn, fingerprint
+from test_behaviour_pin import EPISODES, assert_matches_pin, dqn, fingerprint
 
 from sar_agent.dqn import DQNLearner
 from sar_agent.dqn import learner_process as learner_process_module
@@ -143,8 +142,9 @@ def test_a_run_whose_learner_is_killed_goes_on_from_its_checkpoint_and_ends_the_
     assert hooks.kills == 2
     assert len(runner.faults["learner_restarts"]) == 2
     uninterrupted = _train(tmp_path / "uninterrupted", _KillLearner(set()))
-    assert fingerprint(tmp_path, runner) == fingerprint(tmp_path / "uninterrupted", uninterrupted)
-    assert_matches_pin(fingerprint(tmp_path, runner), json.loads(SNAPSHOT.read_text())["one_robot"])
+    got = fingerprint(tmp_path, runner)
+    assert got == fingerprint(tmp_path / "uninterrupted", uninterrupted)
+    assert_matches_pin(got, "one_robot")
 
 
 def test_a_learner_lost_again_and_again_stops_the_run(tmp_path: Path) -> None:

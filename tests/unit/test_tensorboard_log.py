@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-from test_behaviour_pin import SNAPSHOT, assert_matches_pin, fingerprint
+from test_behaviour_pin import assert_matches_pin, fingerprint
 from test_behaviour_pin import dqn as pinned_dqn
 
 from sar_agent.dqn import UpdateMeter
@@ -126,7 +126,7 @@ def test_the_board_leaves_the_run_as_it_was(tmp_path: Path) -> None:
             runner.execute()
     finally:
         envs.close()
-    assert_matches_pin(fingerprint(tmp_path, runner), json.loads(SNAPSHOT.read_text())["one_robot"])
+    assert_matches_pin(fingerprint(tmp_path, runner), "one_robot")
     assert len(scalars(tmp_path)["learner/grad_norm"]) > 10
 
 
